@@ -14,10 +14,18 @@
 
 """Shared pytest fixtures of the hydroservo_ros tests.
 
+The DDS environment of the whole test session is set here, at import, before any test module
+can import rclpy: Fast DDS over shared memory only (no datagram leaves or even enters the
+network stack), localhost discovery as a second fence, and a random ROS_DOMAIN_ID so that two
+test sessions on one machine do not see each other's nodes. Every process a test starts
+inherits it.
+
 Add new fixtures in their own clearly marked section below.
 """
 
 import os
+import random
+import shutil
 import sys
 from typing import Any, Iterator
 
@@ -26,7 +34,20 @@ import pytest
 _TEST_DIR = os.path.dirname(os.path.abspath(__file__))
 
 if _TEST_DIR not in sys.path:
-    sys.path.insert(0, _TEST_DIR)  # makes test/rclpy_double importable in every import mode
+    sys.path.insert(0, _TEST_DIR)  # makes the test helpers (ros_harness, ...) importable
+
+# --- DDS: this machine only, shared memory only (set before rclpy loads) ------------------------
+os.environ['FASTDDS_BUILTIN_TRANSPORTS'] = 'SHM'
+os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+os.environ.pop('ROS_LOCALHOST_ONLY', None)           # deprecated in Jazzy; the range above rules
+os.environ.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
+os.environ['ROS_DOMAIN_ID'] = str(random.SystemRandom().randint(1, 100))
+os.environ['RCUTILS_COLORIZED_OUTPUT'] = '0'
+os.environ.setdefault('ROS_LOG_DIR', os.path.join(os.environ.get('TMPDIR', '/tmp'),
+                                                  f'hydroservo-test-ros-log-{os.getpid()}'))
+
+if 'rclpy' in sys.modules:  # pragma: no cover - a plugin imported it before the DDS setup
+    raise RuntimeError('rclpy was imported before test/conftest.py set the DDS environment')
 
 
 def pytest_configure(config: pytest.Config) -> None:
@@ -35,26 +56,54 @@ def pytest_configure(config: pytest.Config) -> None:
         config.addinivalue_line('markers', f'{mark}: ament {mark} test')
 
 
-# --- rclpy double ------------------------------------------------------------------------------
-# A test double of rclpy (jazzy) and of the ROS message packages, in test/rclpy_double/. It is
-# installed per test, only where real rclpy is absent, never globally: real-ROS tests that call
-# pytest.importorskip('rclpy') still skip here. API and example: test/rclpy_double/harness.py.
+def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
+    """Stop the ros2 daemon of this session's domain, if a CLI test started one."""
+    ros2 = os.path.join(os.path.dirname(sys.executable), 'ros2')
+    if os.path.exists(ros2) and os.environ.get('_HYDROSERVO_ROS2_DAEMON_USED'):
+        import subprocess
+        subprocess.run([ros2, 'daemon', 'stop'], capture_output=True, timeout=30,
+                       stdin=subprocess.DEVNULL)
+
+
+# --- real ROS: an in-process graph on real rclpy -------------------------------------------------
+# test/ros_harness.py: the graph (context, executor, a probe node that talks to the node under
+# test through DDS only) and real node processes.
 
 @pytest.fixture
-def rclpy_double(monkeypatch: pytest.MonkeyPatch) -> Iterator[Any]:
-    """Install the rclpy double for this test; yield its ``rclpy_double.Double`` handle.
-
-    Skips when a real rclpy is importable (the node then runs against real ROS elsewhere).
-    Import node modules inside the test (or with ``handle.import_fresh``), after this fixture.
-    """
-    from rclpy_double import install, real_rclpy_available
-    if real_rclpy_available():
-        pytest.skip('real rclpy is importable: node tests run against real ROS there; '
-                    'the rclpy double is only for machines without ROS')
-    double = install(monkeypatch)
+def ros() -> Iterator[Any]:
+    """Yield a :class:`ros_harness.RosGraph` on real rclpy; destroyed after the test."""
+    from ros_harness import RosGraph
+    graph = RosGraph()
     try:
-        yield double
+        yield graph
     finally:
-        double.close()
+        graph.close()
 
-# --- end of rclpy double -----------------------------------------------------------------------
+
+@pytest.fixture
+def processes(tmp_path: Any) -> Iterator[Any]:
+    """Yield ``start(argv, **kwargs)`` for :class:`ros_harness.NodeProcess`; all killed after."""
+    from ros_harness import NodeProcess
+    started: list[NodeProcess] = []
+
+    def start(argv: Any, **kwargs: Any) -> NodeProcess:
+        kwargs.setdefault('log_dir', tmp_path / 'proc')
+        proc = NodeProcess(argv, **kwargs)
+        started.append(proc)
+        return proc
+    try:
+        yield start
+    finally:
+        for proc in started:
+            proc.close()
+
+
+@pytest.fixture(scope='session')
+def ros2_cli() -> str:
+    """Return the path of the ``ros2`` command (launch, ros2cli from ../shared/ros2-jazzy)."""
+    ros2 = os.path.join(os.path.dirname(sys.executable), 'ros2')
+    if not os.path.exists(ros2) or shutil.which('ros2', path=os.path.dirname(ros2)) is None:
+        pytest.skip('ros2cli and launch are not installed in this venv: run '
+                    '../shared/ros2-jazzy/install.sh VENV_PYTHON (CI does)')
+    os.environ['_HYDROSERVO_ROS2_DAEMON_USED'] = '1'
+    return ros2

@@ -12,11 +12,12 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""Checks shared by the node tests (test_node_*.py) that run on the rclpy double.
+"""Checks shared by the node tests (test_node_*.py), on real rclpy.
 
-Each helper takes the ``rclpy_double`` handle (:class:`rclpy_double.harness.Double`) and
-works on nodes built from the real node classes, started the way ``ros2 run`` starts them
-(``rclpy.init(args=['--ros-args', '--params-file', ...])``).
+Each helper works on nodes built from the real node classes in a
+:class:`ros_harness.RosGraph` (the ``ros`` fixture), started with the command line ``ros2 run``
+gives them; inputs and outputs cross real DDS (shared memory) between the node and the
+test's probe node.
 """
 
 from pathlib import Path
@@ -25,25 +26,10 @@ from typing import Any, Iterable, Mapping
 from hydroservo_ros import topics
 from hydroservo_ros.model.measurement import AXES
 from hydroservo_ros.params import flatten_mapping, iter_specs, read_ros_params
+from ros_harness import CONFIG, ROOT, ros_args  # noqa: F401 - re-exported for the tests
 
-ROOT = Path(__file__).resolve().parents[1]
-CONFIG = ROOT / 'config'
-
-
-def ros_args(*files: Path, **params: str) -> list[str]:
-    """Return ``--ros-args`` with ``--params-file`` for each file and ``-p name:=value``."""
-    args = ['--ros-args']
-    for path in files:
-        args += ['--params-file', str(path)]
-    for name, value in params.items():
-        args += ['-p', f'{name}:={value}']
-    return args
-
-
-def start(double: Any, module: str, cls: str, *files: Path, **params: str) -> Any:
-    """Init the double's rclpy with the files and params, import ``module``, build ``cls``."""
-    double.rclpy.init(args=ros_args(*files, **params))
-    return getattr(double.import_fresh(module), cls)()
+#: Topics every rclpy node has on its own (not part of the bench's table).
+BUILTIN_TOPICS = ('/parameter_events', '/rosout')
 
 
 def yaml_values(path: Path, node_name: str) -> dict[str, Any]:
@@ -126,39 +112,58 @@ def check_qos(topic: str, qos: Any, subscriber: bool = False) -> None:
         assert qos.depth == 10, topic
 
 
-def check_endpoints(double: Any, node: Any, publishes: Iterable[str],
+def type_name(msg_class: Any) -> str:
+    """Return ``'pkg/msg/Name'`` of a generated rclpy message class."""
+    module = msg_class.__module__.split('.')
+    return f'{module[0]}/{module[1]}/{msg_class.__name__}'
+
+
+def check_endpoints(ros: Any, node: Any, publishes: Iterable[str],
                     subscribes: Iterable[str]) -> None:
-    """Check the node publishes/subscribes exactly these topics, with the table's types/QoS."""
+    """Check the node publishes/subscribes exactly these topics, with the table's types/QoS.
+
+    Reads the node's own endpoints (the QoS it asked for, depth included: DDS discovery does
+    not carry the depth) and checks the probe sees the same topics and types in the graph.
+    """
     table = topics.all_topics(AXES)
-    pubs = {e.topic: e for e in double.publishers(node)}
-    subs = {e.topic: e for e in double.subscriptions(node)}
+    pubs = {p.topic_name: p for p in node.publishers if p.topic_name not in BUILTIN_TOPICS}
+    subs = {s.topic_name: s for s in node.subscriptions if s.topic_name not in BUILTIN_TOPICS}
     assert set(pubs) == set(publishes), sorted(pubs)
     assert set(subs) == set(subscribes), sorted(subs)
     for endpoints, subscriber in ((pubs, False), (subs, True)):
         for topic, endpoint in endpoints.items():
-            assert endpoint.msgtype == table[topic], topic
-            check_qos(topic, endpoint.qos, subscriber)
+            assert type_name(endpoint.msg_type) == table[topic], topic
+            check_qos(topic, endpoint.qos_profile, subscriber)
+    name, namespace = node.get_name(), node.get_namespace()
+
+    def graph_matches() -> bool:
+        seen_pubs = dict(ros.probe.get_publisher_names_and_types_by_node(name, namespace))
+        seen_subs = dict(ros.probe.get_subscriber_names_and_types_by_node(name, namespace))
+        return (all(seen_pubs.get(t) == [table[t]] for t in pubs)
+                and all(seen_subs.get(t) == [table[t]] for t in subs))
+    assert ros.spin_until(graph_matches, timeout=10.0), 'endpoints not seen in the ROS graph'
 
 
-def joint_state(double: Any, axis: str, position: float, velocity: float | None = None,
+def joint_state(axis: str, position: float, velocity: float | None = None,
                 stamp_ns: int = 0) -> Any:
-    """Return a sensor_msgs/JointState of the double with one joint."""
-    cls = double.msg('sensor_msgs/msg/JointState')
-    msg = cls(name=[axis], position=[float(position)],
-              velocity=[] if velocity is None else [float(velocity)])
+    """Return a sensor_msgs/JointState with one joint."""
+    from sensor_msgs.msg import JointState
+    msg = JointState(name=[axis], position=[float(position)],
+                     velocity=[] if velocity is None else [float(velocity)])
     msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(stamp_ns), 1_000_000_000)
     return msg
 
 
-def pressure(double: Any, value: float) -> Any:
-    """Return a sensor_msgs/FluidPressure of the double."""
-    return double.msg('sensor_msgs/msg/FluidPressure')(fluid_pressure=float(value))
+def pressure(value: float) -> Any:
+    """Return a sensor_msgs/FluidPressure."""
+    from sensor_msgs.msg import FluidPressure
+    return FluidPressure(fluid_pressure=float(value))
 
 
-def diagnostics_levels(double: Any) -> list[Mapping[str, Any]]:
-    """Return (name, level, message) of every status published on /diagnostics, oldest first."""
+def diagnostics_levels(arrays: Iterable[Any]) -> list[Mapping[str, Any]]:
+    """Return (name, level, message, values) of every status in ``arrays``, oldest first."""
     out = []
-    for array in double.messages(topics.DIAGNOSTICS):
+    for array in arrays:
         for status in array.status:
             level = status.level[0] if isinstance(status.level, bytes) else int(status.level)
             out.append({'name': status.name, 'level': level, 'message': status.message,
@@ -166,44 +171,50 @@ def diagnostics_levels(double: Any) -> list[Mapping[str, Any]]:
     return out
 
 
-class ControllerRig:
-    """Feeds one controller node like the bench does: sensors and reference at 1 kHz."""
+def collect_diagnostics(ros: Any) -> list[Any]:
+    """Return the list that gathers the /diagnostics messages the probe receives."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    return ros.collect(topics.DIAGNOSTICS, DiagnosticArray)
 
-    def __init__(self, double: Any, node: Any, axis: str = 'compression') -> None:
-        """Wrap ``node`` (a running controller node) on ``axis``."""
-        from rclpy.qos import qos_profile_sensor_data
-        self.double = double
-        self.node = node
+
+class ControllerRig:
+    """Feeds one controller node like the bench does: sensors and reference, sample by sample.
+
+    Publishes from the probe node over DDS; the node computes on each position message.
+    """
+
+    def __init__(self, ros: Any, axis: str = 'compression') -> None:
+        """Prepare the inputs of ``axis`` and collect its valve commands."""
+        from std_msgs.msg import Float64
+        self.ros = ros
         self.axis = axis
-        self.sensor_qos = qos_profile_sensor_data
         self.position = 0.2
         self.reference = 0.21
         self.p1, self.p2, self.pump = 4.8e6, 5.3e6, 1.01e7
         self.send_reference = True
         self.send_position = True
+        self._commands = ros.collect(topics.valve_cmd(axis), Float64)
+        ros.wait_for_subscribers(topics.position(axis))
+        ros.wait_for_subscribers(topics.reference(axis))
+        ros.wait_for_publishers(topics.valve_cmd(axis))
 
     def sample(self) -> None:
         """Publish one sample of every input (reference first, position last)."""
-        d, axis, qos = self.double, self.axis, self.sensor_qos
+        ros, axis = self.ros, self.axis
         if self.send_reference:
-            d.inject(topics.reference(axis), joint_state(d, axis, self.reference, 0.0))
-        d.inject(topics.pressure_bottom(axis), pressure(d, self.p1), qos=qos)
-        d.inject(topics.pressure_rod(axis), pressure(d, self.p2), qos=qos)
-        d.inject(topics.PUMP_PRESSURE, pressure(d, self.pump), qos=qos)
+            ros.publish(topics.reference(axis), joint_state(axis, self.reference, 0.0))
+        ros.publish(topics.pressure_bottom(axis), pressure(self.p1))
+        ros.publish(topics.pressure_rod(axis), pressure(self.p2))
+        ros.publish(topics.PUMP_PRESSURE, pressure(self.pump))
         if self.send_position:
-            d.inject(topics.position(axis), joint_state(d, axis, self.position), qos=qos)
+            ros.publish(topics.position(axis), joint_state(axis, self.position))
 
     def run(self, seconds: float, period: float = 1e-3) -> None:
-        """Publish samples every ``period`` for ``seconds``, spinning in between."""
+        """Publish samples every ``period`` (wall time) for ``seconds``, spinning in between."""
         for _ in range(int(round(seconds / period))):
             self.sample()
-            self.double.spin_for(period)
+            self.ros.spin_for(period)
 
     def commands(self) -> list[float]:
-        """Return every valve command published so far."""
-        return [m.data for m in self.double.messages(topics.valve_cmd(self.axis))]
-
-    def schedule_samples(self, seconds: float, period: float = 1e-3) -> None:
-        """Schedule samples every ``period`` for ``seconds`` (for tests that run main())."""
-        for k in range(int(round(seconds / period))):
-            self.double.schedule(k * period, self.sample, 'sample')
+        """Return every valve command received so far."""
+        return [m.data for m in self._commands]

@@ -125,63 +125,14 @@ def test_builders_with_rosbags_types():
     assert messages.read_diagnostic_array(diag) == (4.0, statuses)
 
 
-# Imitations of rosidl_generator_py classes: keyword-only constructors that check their
-# fields like the generated setters do (int/float types, bytes for 'byte', array.array('d')
-# for float64[] sequences, sub-message classes).
-class _FakeRosMsg:
-    FIELDS: dict = {}
-
-    def __init__(self, **kwargs):
-        unknown = set(kwargs) - set(self.FIELDS)
-        assert not unknown, f'Invalid arguments passed to constructor: {unknown}'
-        assert set(kwargs) == set(self.FIELDS), 'builders must pass every field'
-        for key, kind in self.FIELDS.items():
-            value = kwargs[key]
-            if kind == 'float64[]':
-                value = array.array('d', value)  # what the generated __init__ does
-            elif kind == 'string[]':
-                assert isinstance(value, list) and all(isinstance(v, str) for v in value)
-            elif kind == 'byte':
-                assert isinstance(value, bytes) and len(value) == 1
-            elif isinstance(kind, type):
-                assert isinstance(value, kind), (key, type(value))  # np.int64 is no int
-            else:
-                assert isinstance(value, FAKE_ROS[kind]), (key, type(value))
-            setattr(self, key, value)
-
-
-def _fake(name, fields, **consts):
-    return type(name.split('/')[-1], (_FakeRosMsg,), {'FIELDS': fields, **consts})
-
-
-FAKE_ROS = {}
-FAKE_ROS.update({
-    messages.TIME: _fake(messages.TIME, {'sec': int, 'nanosec': int}),
-    messages.HEADER: _fake(messages.HEADER, {'stamp': messages.TIME, 'frame_id': str}),
-    topics.JOINT_STATE: _fake(topics.JOINT_STATE, {
-        'header': messages.HEADER, 'name': 'string[]', 'position': 'float64[]',
-        'velocity': 'float64[]', 'effort': 'float64[]'}),
-    topics.FLUID_PRESSURE: _fake(topics.FLUID_PRESSURE, {
-        'header': messages.HEADER, 'fluid_pressure': float, 'variance': float}),
-    messages.VECTOR3: _fake(messages.VECTOR3, {'x': float, 'y': float, 'z': float}),
-    messages.WRENCH: _fake(messages.WRENCH, {'force': messages.VECTOR3,
-                                             'torque': messages.VECTOR3}),
-    topics.WRENCH_STAMPED: _fake(topics.WRENCH_STAMPED, {'header': messages.HEADER,
-                                                         'wrench': messages.WRENCH}),
-    topics.FLOAT64: _fake(topics.FLOAT64, {'data': float}),
-    topics.STRING: _fake(topics.STRING, {'data': str}),
-    messages.KEY_VALUE: _fake(messages.KEY_VALUE, {'key': str, 'value': str}),
-    messages.DIAGNOSTIC_STATUS: _fake(messages.DIAGNOSTIC_STATUS, {
-        'level': 'byte', 'name': str, 'message': str, 'hardware_id': str, 'values': list},
-        OK=b'\x00', WARN=b'\x01', ERROR=b'\x02', STALE=b'\x03'),
-    topics.DIAGNOSTIC_ARRAY: _fake(topics.DIAGNOSTIC_ARRAY, {'header': messages.HEADER,
-                                                             'status': list}),
-})
-
-
-def test_builders_with_ros_like_classes():
-    types = messages.MessageTypes(FAKE_ROS.__getitem__)
+def test_builders_with_the_real_ros_messages():
+    """The builders make valid rosidl_generator_py messages (real ROS, as the nodes use)."""
+    from sensor_msgs.msg import JointState
+    types = messages.MessageTypes.from_ros()
+    assert types.get(topics.JOINT_STATE) is JointState
+    # numpy scalars and arrays in, the generated setters' own checks pass (np.int64 is no int)
     js = types.joint_state(np.float64(1.25), ('compression',), np.array([0.5]), [0.1])
+    assert isinstance(js, JointState)
     assert isinstance(js.position, array.array) and type(js.header.stamp.sec) is int
     assert messages.read_joint_state(js)[0] == 1.25
     assert_array_equal(messages.read_joint_state(js)[3], [0.1])
@@ -197,9 +148,9 @@ def test_builders_with_ros_like_classes():
     assert statuses[0].level == messages.ERROR and statuses[0].values == {'a': 'b'}
 
 
-def test_from_ros_needs_ros_packages():
+def test_from_ros_names_a_missing_message_package():
     with pytest.raises(ImportError):
-        messages.MessageTypes.from_ros().get('sensor_msgs/msg/JointState')
+        messages.MessageTypes.from_ros().get('no_such_msgs/msg/JointState')
 
 
 @pytest.mark.parametrize('frame_id', ['', 'a', 'ab', 'abc', 'abcd', 'compression/rod_chamber'])
