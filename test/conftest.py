@@ -107,3 +107,39 @@ def ros2_cli() -> str:
                     '../shared/ros2-jazzy/install.sh VENV_PYTHON (CI does)')
     os.environ['_HYDROSERVO_ROS2_DAEMON_USED'] = '1'
     return ros2
+
+
+@pytest.fixture(scope='session')
+def ros_package(tmp_path_factory: pytest.TempPathFactory) -> str:
+    """Return the prefix where ``ros2 run`` / ``ros2 launch`` find hydroservo_ros.
+
+    A pip install (CI's) or a colcon install is used as it is: the tests then check the real
+    installed layout (share/, lib/hydroservo_ros). An editable install (``pip install -e``)
+    installs no data files; for it an overlay prefix is made here from the source tree (share
+    files linked, lib/hydroservo_ros scripts exec'ing the console scripts) and put first on
+    AMENT_PREFIX_PATH, which every process the tests start inherits.
+    """
+    from ament_index_python.packages import get_package_prefix, PackageNotFoundError
+    try:
+        return get_package_prefix('hydroservo_ros')
+    except PackageNotFoundError:
+        pass
+    from pathlib import Path
+    root = Path(_TEST_DIR).parent
+    prefix = tmp_path_factory.mktemp('ament_overlay')
+    index = prefix / 'share' / 'ament_index' / 'resource_index' / 'packages'
+    index.mkdir(parents=True)
+    (index / 'hydroservo_ros').write_text('')
+    share = prefix / 'share' / 'hydroservo_ros'
+    share.mkdir()
+    for name in ('package.xml', 'config', 'launch'):
+        (share / name).symlink_to(root / name)
+    lib = prefix / 'lib' / 'hydroservo_ros'
+    lib.mkdir(parents=True)
+    for script in (root / 'scripts').iterdir():
+        target = lib / script.name
+        target.write_text(f'#!/bin/sh\nexec "{Path(sys.executable).parent / script.name}" "$@"\n')
+        target.chmod(0o755)
+    os.environ['AMENT_PREFIX_PATH'] = os.pathsep.join(
+        p for p in (str(prefix), os.environ.get('AMENT_PREFIX_PATH', '')) if p)
+    return str(prefix)
