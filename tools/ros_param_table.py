@@ -12,10 +12,10 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""Write the parameter tables of the ROS nodes (README.md) from the parameter specs.
+"""Write the parameter tables of the ROS nodes (docs/ros.md) from the parameter specs.
 
     python tools/ros_param_table.py            # print the tables (Markdown)
-    python tools/ros_param_table.py --write README.md
+    python tools/ros_param_table.py --write docs/ros.md
 
 With ``--write`` the text between the ``<!-- BEGIN PARAMETER TABLES -->`` and
 ``<!-- END PARAMETER TABLES -->`` markers of the file is replaced. Needs no ROS: every table
