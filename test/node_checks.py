@@ -21,6 +21,7 @@ test's probe node.
 """
 
 from pathlib import Path
+import time
 from typing import Any, Iterable, Mapping
 
 from hydroservo_ros import topics
@@ -180,40 +181,87 @@ def collect_diagnostics(ros: Any) -> list[Any]:
 class ControllerRig:
     """Feeds one controller node like the bench does: sensors and reference, sample by sample.
 
-    Publishes from the probe node over DDS; the node computes on each position message.
+    Publishes from the probe node over DDS (to a node in the same graph or in another
+    process); the node computes on each position message and answers with one valve command.
+    Every publisher is created, and matched with the node's subscription, before the first
+    sample (a best-effort sample sent before matching is lost), and each sample waits for
+    the node's command (lockstep) as well as for ``period``: a rig that outruns the node's
+    executor only fills queues and measures the test machine, not the node.
+
+    Args:
+        ros: The :class:`ros_harness.RosGraph`.
+        axis: The axis of the node.
+        timeout: Longest wait for discovery and for one command [s].
     """
 
-    def __init__(self, ros: Any, axis: str = 'compression') -> None:
+    def __init__(self, ros: Any, axis: str = 'compression', timeout: float = 20.0) -> None:
         """Prepare the inputs of ``axis`` and collect its valve commands."""
+        from sensor_msgs.msg import FluidPressure, JointState
         from std_msgs.msg import Float64
         self.ros = ros
         self.axis = axis
+        self.timeout = timeout
         self.position = 0.2
         self.reference = 0.21
         self.p1, self.p2, self.pump = 4.8e6, 5.3e6, 1.01e7
         self.send_reference = True
         self.send_position = True
+        self.send_pressures = True
         self._commands = ros.collect(topics.valve_cmd(axis), Float64)
-        ros.wait_for_subscribers(topics.position(axis))
-        ros.wait_for_subscribers(topics.reference(axis))
-        ros.wait_for_publishers(topics.valve_cmd(axis))
+        publishers = [ros.publisher(topics.reference(axis), JointState),
+                      ros.publisher(topics.pressure_bottom(axis), FluidPressure),
+                      ros.publisher(topics.pressure_rod(axis), FluidPressure),
+                      ros.publisher(topics.PUMP_PRESSURE, FluidPressure),
+                      ros.publisher(topics.position(axis), JointState)]
+        (collector,) = [s for s in ros.probe.subscriptions
+                        if s.topic_name == topics.valve_cmd(axis)]
+        matched = ros.spin_until(lambda: all(p.get_subscription_count() >= 1 for p in publishers)
+                                 and collector.get_publisher_count() >= 1, timeout)
+        assert matched, f'the controller of {axis} did not match the rig within {timeout} s'
 
     def sample(self) -> None:
         """Publish one sample of every input (reference first, position last)."""
         ros, axis = self.ros, self.axis
         if self.send_reference:
             ros.publish(topics.reference(axis), joint_state(axis, self.reference, 0.0))
-        ros.publish(topics.pressure_bottom(axis), pressure(self.p1))
-        ros.publish(topics.pressure_rod(axis), pressure(self.p2))
-        ros.publish(topics.PUMP_PRESSURE, pressure(self.pump))
+        if self.send_pressures:
+            ros.publish(topics.pressure_bottom(axis), pressure(self.p1))
+            ros.publish(topics.pressure_rod(axis), pressure(self.p2))
+            ros.publish(topics.PUMP_PRESSURE, pressure(self.pump))
         if self.send_position:
             ros.publish(topics.position(axis), joint_state(axis, self.position))
 
+    def step(self, period: float = 1e-3) -> bool:
+        """Publish one sample; spin ``period`` and until its command came (False: none came).
+
+        Without a position in the sample no command is due: it only spins ``period``.
+        """
+        count = len(self._commands)
+        self.sample()
+        self.ros.spin_for(period)
+        if not self.send_position:
+            return True
+        return self.ros.spin_until(lambda: len(self._commands) > count, self.timeout)
+
+    def steps(self, count: int, period: float = 1e-3) -> None:
+        """Run ``count`` samples in lockstep (see :meth:`step`); fail if a command is missing."""
+        for index in range(count):
+            assert self.step(period), f'no command for sample {index} within {self.timeout} s'
+
     def run(self, seconds: float, period: float = 1e-3) -> None:
-        """Publish samples every ``period`` (wall time) for ``seconds``, spinning in between."""
-        for _ in range(int(round(seconds / period))):
-            self.sample()
-            self.ros.spin_for(period)
+        """Run samples (lockstep, at least ``period`` apart) for ``seconds`` of wall time."""
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            assert self.step(period), f'no command within {self.timeout} s'
+
+    def run_until(self, condition: Any, timeout: float = 20.0, period: float = 1e-3) -> bool:
+        """Run samples until ``condition()`` holds (True) or ``timeout`` [s] passed (False)."""
+        end = time.monotonic() + timeout
+        while not condition():
+            if time.monotonic() >= end:
+                return False
+            self.step(period)
+        return True
 
     def commands(self) -> list[float]:
         """Return every valve command received so far."""

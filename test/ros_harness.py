@@ -71,6 +71,13 @@ class RosGraph:
         self.context = Context()
         rclpy.init(context=self.context, signal_handler_options=SignalHandlerOptions.NO)
         self.executor = SingleThreadedExecutor(context=self.context)
+        from rclpy.executors import TimeoutObject
+        # Every spin_once gets this one object: rclpy's executor keeps the ready callbacks of
+        # its last wait only while spin_once is called with the same arguments. A new float
+        # each call makes it wait anew after every callback and run the first ready entity
+        # only, which starves the later subscriptions of a node (rclpy's own
+        # spin_until_future_complete uses a TimeoutObject for the same reason).
+        self._timeout = TimeoutObject(0.0)
         self.probe = self._probe_node()
         self.executor.add_node(self.probe)
         self.nodes: list[Any] = []
@@ -109,8 +116,13 @@ class RosGraph:
 
     # -- spinning ------------------------------------------------------------------------------
     def spin_once(self, timeout: float = 0.0) -> None:
-        """Run at most one ready callback, waiting up to ``timeout`` seconds for one."""
-        self.executor.spin_once(timeout_sec=timeout)
+        """Run at most one ready callback, waiting up to ``timeout`` seconds for one.
+
+        Callbacks found ready by one wait all run, one per call, before the next wait (in
+        the order of the nodes' entities), as in ``rclpy.spin``.
+        """
+        self._timeout.timeout = timeout
+        self.executor.spin_once(timeout_sec=self._timeout)
 
     def spin_for(self, seconds: float) -> None:
         """Run callbacks as they become ready for ``seconds`` of wall time."""
@@ -119,7 +131,7 @@ class RosGraph:
             left = end - time.monotonic()
             if left <= 0.0:
                 return
-            self.executor.spin_once(timeout_sec=min(left, 0.01))
+            self.spin_once(min(left, 0.01))
 
     def spin_until(self, condition: Callable[[], bool], timeout: float = 10.0) -> bool:
         """Spin until ``condition()`` holds (True) or ``timeout`` seconds passed (False)."""
@@ -127,7 +139,7 @@ class RosGraph:
         while not condition():
             if time.monotonic() >= end:
                 return False
-            self.executor.spin_once(timeout_sec=0.005)
+            self.spin_once(0.005)
         return True
 
     # -- talking to the nodes ------------------------------------------------------------------
