@@ -178,6 +178,25 @@ def collect_diagnostics(ros: Any) -> list[Any]:
     return ros.collect(topics.DIAGNOSTICS, DiagnosticArray)
 
 
+def params_file(directory: Path, path: Path, section: str, **values: Any) -> Path:
+    """Write a copy of parameter file ``path`` with ``values`` set in ``section``; return it.
+
+    For options a test needs away from the shipped file (a node's own section in a file
+    beats ``-p``, so -p cannot override what the file sets).
+    """
+    import yaml
+    doc = yaml.safe_load(path.read_text())
+    doc[section]['ros__parameters'].update(values)
+    out = directory / f'{path.stem}-{"-".join(sorted(values)) or "copy"}.yaml'
+    out.write_text(yaml.safe_dump(doc, sort_keys=False))
+    return out
+
+
+def node_statuses(arrays: Iterable[Any], node_name: str) -> list[Mapping[str, Any]]:
+    """Return the /diagnostics statuses of node ``node_name`` (see diagnostics_levels)."""
+    return [s for s in diagnostics_levels(arrays) if s['name'].startswith(f'{node_name}: ')]
+
+
 class ControllerRig:
     """Feeds one controller node like the bench does: sensors and reference, sample by sample.
 

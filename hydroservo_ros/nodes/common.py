@@ -397,18 +397,22 @@ class BenchNode(Node):
     def on_shutdown(self) -> None:
         """Publish the final messages (neutral commands); called before rclpy shuts down."""
 
-    def warn_throttled(self, key: str, text: str, period: float = 1.0) -> None:
+    def warn_throttled(self, key: str, text: str, period: float = 1.0) -> bool:
         """Log a warning at most once per ``period`` [s] for each ``key``.
 
         Not rclpy's ``throttle_duration_sec``: that throttles per call site, which is this
         method's one line for every warning of the node.
+
+        Returns:
+            True if the warning was logged, False if it was throttled.
         """
         now = now_ns(self)
         last = self._warned_ns.get(key)
         if last is not None and 0 <= now - last < period * NS_PER_S:
-            return
+            return False
         self._warned_ns[key] = now
         self.get_logger().warning(text)
+        return True
 
 
 class _StopFlag:

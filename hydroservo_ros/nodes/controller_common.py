@@ -31,9 +31,11 @@ Inputs and safety
     pressures, pump pressure, load cell) and of the reference. The channels the law needs
     (position for every law; the pressures for the sliding-mode feed-forward variants) and
     the reference must be fresh (received within ``stale_timeout``, receive time of the node
-    clock) and finite, else the node publishes neutral (0.0), logs a throttled warning and
-    reports WARN (stale) or ERROR (not finite, controller fault) on /diagnostics. Channels
-    the law does not use are passed as their latest fresh finite value, else 0.0.
+    clock) and finite, else the node publishes neutral (0.0), logs a warning and reports
+    WARN (stale) or ERROR (not finite, controller fault) on /diagnostics. Channels the law
+    does not use are passed as their latest fresh finite value, else 0.0. Each distinct
+    reason is logged once per neutral episode (until control resumes), whatever order the
+    reasons come in, and in a later episode again at most once per ``REASON_LOG_PERIOD``.
 
 Fault latch and its reset
     The core controller latches a fault on any non-finite input or output
@@ -52,8 +54,9 @@ Parameters
     rebuilding the law's parameter dataclass; a valid one takes effect at the next sample and
     keeps the controller's state (integrator, filters).
 
-Shutdown: neutral is published before the context is shut down; an exception in a callback
-publishes neutral, is logged and re-raised (the node then stops).
+Shutdown: neutral is published before the context is shut down, and the node waits (1 s at
+most) until its subscribers acknowledged it; an exception in a callback publishes neutral, is
+logged and re-raised (the node then stops).
 """
 
 from __future__ import annotations
@@ -73,6 +76,12 @@ from std_msgs.msg import Float64
 #: Indices of the measurement channels (the order of AxisMeasurement after its stamp).
 POSITION, PRESSURE_BOTTOM, PRESSURE_ROD, PRESSURE_PUMP, LOAD_FORCE = range(5)
 CHANNEL_NAMES = ('position', 'pressure_bottom', 'pressure_rod', 'pressure_pump', 'load_force')
+
+#: Shortest time between two log lines of one neutral reason, over episodes [s].
+REASON_LOG_PERIOD = 1.0
+
+#: Longest wait for the subscribers' acknowledgment of the final neutral command [s].
+SHUTDOWN_ACK_TIMEOUT = 1.0
 
 #: States of the node, as reported on /diagnostics.
 RUNNING = 'running'
@@ -125,7 +134,7 @@ class ControllerNode(BenchNode):
         self._good_since: int | None = None
         self._state = WAITING
         self._reason = 'no data yet'
-        self._logged_reason = ''
+        self._episode_reasons: set[str] = set()   # logged since control last resumed
         self._level = messages.WARN
         self._last_command = 0.0
         self._counts = {'computed': 0, 'neutral': 0, 'resets': 0, 'faults': 0}
@@ -287,6 +296,7 @@ class ControllerNode(BenchNode):
             self.controller.reset()
             self._counts['resets'] += 1
             self._blocked = False
+            self._episode_reasons.clear()
             self._state = RUNNING
             self._reason = ''
             self._level = messages.OK
@@ -311,11 +321,12 @@ class ControllerNode(BenchNode):
         self._publish(0.0)
         self._counts['neutral'] += 1
         self._good_since = None
-        if reason != self._logged_reason:   # a new reason: always logged
-            self.get_logger().warning(f'neutral command: {reason}')
-            self._logged_reason = reason
-        elif not self._blocked:             # the same reason again after a recovery
-            self.warn_throttled('neutral again', f'neutral command again: {reason}')
+        # Each distinct reason once per neutral episode, whatever order the reasons come in
+        # (two alternating reasons used to log at every switch); a reason that comes back
+        # in a later episode is logged again, at most once per REASON_LOG_PERIOD.
+        if reason not in self._episode_reasons and self.warn_throttled(
+                f'neutral: {reason}', f'neutral command: {reason}', REASON_LOG_PERIOD):
+            self._episode_reasons.add(reason)
         self._blocked = True
         self._state = 'neutral'
         self._reason = reason
@@ -344,6 +355,17 @@ class ControllerNode(BenchNode):
             hardware_id=self.axis, values=values)])
 
     def on_shutdown(self) -> None:
-        """Publish the neutral valve command (before the context is shut down)."""
+        """Publish the neutral valve command (before the context is shut down).
+
+        Then waits until every subscriber acknowledged it, ``SHUTDOWN_ACK_TIMEOUT`` at most:
+        the node is destroyed right after, and on a loaded machine a subscriber in another
+        process once missed this last sample (it saw a non-zero last command) when the
+        publisher went away at once. Fast DDS's acknowledgments follow its periodic
+        heartbeats, so the wait often lasts the whole timeout.
+        """
+        from rclpy.duration import Duration
         self._publish(0.0)
-        self.get_logger().info(f'shutdown: neutral published on {topics.valve_cmd(self.axis)}')
+        acked = self._cmd_pub.wait_for_all_acked(Duration(seconds=SHUTDOWN_ACK_TIMEOUT))
+        self.get_logger().info(
+            f'shutdown: neutral published on {topics.valve_cmd(self.axis)}'
+            + ('' if acked else f' (not acknowledged within {SHUTDOWN_ACK_TIMEOUT:g} s)'))

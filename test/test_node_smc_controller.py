@@ -1,0 +1,279 @@
+# Copyright 2026 hydroservo_ros contributors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""smc_controller on real rclpy: parameters, topics, control, safety, shutdown.
+
+In-process tests build the real node class with the command line ``ros2 run`` gives it
+(``ros`` fixture) and talk to it over DDS only; the shutdown and start-up tests run the
+console script as a real process (``processes`` fixture), driven by the same probe.
+"""
+
+import math
+import signal
+import time
+
+from hydroservo_ros import topics
+from hydroservo_ros.control.smc import SmcController, SmcParams
+from hydroservo_ros.model.measurement import AxisMeasurement, Reference
+from hydroservo_ros.nodes.options import CONTROLLER_READ_ONLY, ControllerNodeOptions
+from hydroservo_ros.nodes.smc_controller import SmcControllerNode
+from node_checks import (check_defaults_match_yaml, check_endpoints, check_parameters,
+                         collect_diagnostics, CONFIG, ControllerRig, node_statuses, params_file,
+                         ros_args)
+import pytest
+
+YAML = CONFIG / 'smc_controller.yaml'
+NAME = 'smc_controller'
+AXIS = 'compression'
+#: Long enough that a loaded test machine never makes the inputs stale by itself.
+CALM = {'stale_timeout': 2.0}
+
+
+def _running(rig):
+    """Run samples until the node computes (recovery_time after its start); fail if not."""
+    assert rig.run_until(lambda: rig.commands() and rig.commands()[-1] != 0.0), \
+        'the controller never left neutral'
+
+
+def test_parameters_and_defaults_match_yaml(ros):
+    node = ros.start(SmcControllerNode, YAML)
+    check_parameters(node, [ControllerNodeOptions, SmcParams], [(YAML, NAME)],
+                     CONTROLLER_READ_ONLY)
+    check_defaults_match_yaml(ControllerNodeOptions, YAML, NAME)
+    assert node.controller.config.variant == 'sigmoid'
+    assert node.controller.name == 'smc_ff_sigmoid'
+
+
+def test_topics_types_and_qos_match_the_table(ros):
+    node = ros.start(SmcControllerNode, YAML)
+    check_endpoints(
+        ros, node,
+        publishes={topics.valve_cmd(AXIS), topics.DIAGNOSTICS, topics.CONFIG},
+        subscribes={topics.position(AXIS), topics.pressure_bottom(AXIS),
+                    topics.pressure_rod(AXIS), topics.PUMP_PRESSURE, topics.load_cell(AXIS),
+                    topics.reference(AXIS)})
+
+
+def test_axis_from_the_command_line(ros):
+    # The file leaves axis unset, so -p axis:=... works (a file's node section beats -p).
+    node = ros.start(SmcControllerNode, YAML, axis='traction')
+    assert node.axis == 'traction'
+    check_endpoints(
+        ros, node,
+        publishes={'/traction/valve_cmd', topics.DIAGNOSTICS, topics.CONFIG},
+        subscribes={'/traction/position', '/traction/pressure/bottom', '/traction/pressure/rod',
+                    topics.PUMP_PRESSURE, '/traction/load_cell', '/traction/reference'})
+
+
+def test_measurement_leads_to_the_core_controllers_command(ros, tmp_path):
+    node = ros.start(SmcControllerNode, params_file(tmp_path, YAML, NAME, **CALM))
+    rig = ControllerRig(ros)
+    positions = [0.2 + 2.0e-5 * k for k in range(300)]
+    for k, position in enumerate(positions):
+        rig.position = position
+        assert rig.step(), f'no command for sample {k}'
+    ros.spin_for(0.3)                    # the last commands in flight
+    # One command per position sample, in order; before the first one the watchdog sends
+    # neutral every 0.05 s (never after: stale_timeout is 2 s).
+    commands = rig.commands()[-len(positions):]
+    assert len(rig.commands()) >= len(positions)
+    start = next(k for k, u in enumerate(commands) if u != 0.0)
+    assert start >= 1                    # neutral until recovery_time of fresh data
+    running = commands[start:]
+    assert len(running) >= 100
+    # Same law, same inputs: the node's commands are the core controller's, sample by sample,
+    # from the reset at the end of the recovery on.
+    core = SmcController(node.controller.config, node.controller.control_period)
+    core.reset()
+    expected = [core.update(0.0, AxisMeasurement(0.0, p, rig.p1, rig.p2, rig.pump, 0.0),
+                            Reference(rig.reference, 0.0)) for p in positions[start:]]
+    assert running == pytest.approx(expected, rel=1e-12, abs=1e-15)
+    assert len(set(running)) > 10        # the ramp changes the command: a real comparison
+    assert all(u > 0.0 for u in running)  # reference above the position: extend
+    diagnostics = collect_diagnostics(ros)
+    assert rig.run_until(lambda: any(s['message'] == 'running' and s['level'] == 0
+                                     for s in node_statuses(diagnostics, NAME)))
+
+
+def test_stale_position_gives_neutral_and_warns(ros):
+    ros.start(SmcControllerNode, YAML)
+    diagnostics = collect_diagnostics(ros)
+    rig = ControllerRig(ros)
+    _running(rig)
+    rig.run(1.2)        # past the throttle of the start-up warnings (the same reason)
+    logged = len(ros.logs(name=NAME, contains='no position'))
+    rig.send_position = False
+    # The watchdog notices within stale_timeout (0.05 s) plus its period.
+    assert ros.spin_until(lambda: rig.commands()[-1] == 0.0, timeout=5.0)
+    assert ros.spin_until(lambda: any(s['level'] == 1 and 'no position' in s['message']
+                                      for s in node_statuses(diagnostics, NAME)), 5.0)
+    lines = ros.wait_for_log('no position', name=NAME, severity='WARN')
+    assert len(lines) == logged + 1 and lines[-1].startswith('neutral command')
+
+
+def test_stale_reference_gives_neutral(ros):
+    ros.start(SmcControllerNode, YAML)
+    diagnostics = collect_diagnostics(ros)
+    rig = ControllerRig(ros)
+    _running(rig)
+    rig.send_reference = False
+    assert rig.run_until(lambda: rig.commands()[-1] == 0.0, timeout=5.0)
+    count = len(rig.commands())
+    rig.steps(20)
+    assert set(rig.commands()[count:]) == {0.0}
+    assert ros.wait_for_log('neutral command: reference stale', name=NAME, severity='WARN')
+    assert rig.run_until(lambda: any(s['level'] == 1 and 'reference stale' in s['message']
+                                     for s in node_statuses(diagnostics, NAME)))
+
+
+def test_nan_gives_neutral_then_recovers_after_recovery_time(ros, tmp_path):
+    node = ros.start(SmcControllerNode, params_file(tmp_path, YAML, NAME, recovery_time=1.0,
+                                                    diagnostics_period=0.1, **CALM))
+    diagnostics = collect_diagnostics(ros)
+    rig = ControllerRig(ros)
+    _running(rig)
+    rig.p1 = math.nan
+    rig.steps(3)     # a command of the last good sample may still be in flight
+    count = len(rig.commands())
+    rig.run(0.2)
+    assert set(rig.commands()[count:]) == {0.0}
+    assert ros.wait_for_log('neutral command: pressure_bottom not finite', name=NAME,
+                            severity='WARN')
+    assert rig.run_until(lambda: any(s['level'] == 2 and 'not finite' in s['message']
+                                     for s in node_statuses(diagnostics, NAME)))  # ERROR
+    rig.p1 = 4.8e6
+    restored = time.monotonic()
+    rig.run(0.3)                         # fresh and finite, but shorter than recovery_time
+    assert rig.commands()[-1] == 0.0
+    assert rig.run_until(lambda: rig.commands()[-1] != 0.0, timeout=20.0)
+    assert time.monotonic() - restored >= 1.0
+    assert not node.controller.fault
+    assert ros.wait_for_log('control resumed', name=NAME)
+
+
+def test_nan_reference_gives_neutral(ros):
+    ros.start(SmcControllerNode, YAML)
+    rig = ControllerRig(ros)
+    _running(rig)
+    rig.reference = math.nan
+    rig.steps(3)     # a command of the last good sample may still be in flight
+    count = len(rig.commands())
+    rig.steps(10)
+    assert set(rig.commands()[count:]) == {0.0}
+    assert ros.wait_for_log('neutral command: reference not finite', name=NAME)
+
+
+def test_classic_variant_ignores_missing_pressures(ros):
+    node = ros.start(SmcControllerNode, YAML)
+    rig = ControllerRig(ros)
+    rig.send_pressures = False
+    rig.run(0.3)       # the feed-forward variant needs the pressures: neutral
+    assert set(rig.commands()) == {0.0}
+    assert ros.wait_for_log('neutral command: pressure_bottom stale', name=NAME)
+    assert ros.set_parameter(NAME, 'variant', 'classic') == 'Set parameter successful'
+    assert node.controller.name == 'smc'
+    _running(rig)
+
+
+def test_invalid_updates_are_refused_with_the_reason(ros):
+    node = ros.start(SmcControllerNode, YAML)
+    out = ros.set_parameter(NAME, 'kp', -1.0)
+    assert out.startswith('Setting parameter failed') and 'kp' in out
+    out = ros.set_parameter(NAME, 'area_rod', 0.1)
+    assert out.startswith('Setting parameter failed')
+    assert 'area_rod' in out and 'area_bottom' in out
+    out = ros.set_parameter(NAME, 'variant', 'fuzzy')
+    assert out.startswith('Setting parameter failed') and 'variant' in out
+    out = ros.set_parameter(NAME, 'axis', 'traction')
+    assert out.startswith('Setting parameter failed') and 'read-only parameter: axis' in out
+    out = ros.set_parameter(NAME, 'kp', 5)            # an integer for a double
+    assert out.startswith('Setting parameter failed: Wrong parameter type')
+    assert node.get_parameter('kp').value == 4.5
+    assert node.controller.config.kp == 4.5
+    assert node.get_parameter('axis').value == 'compression'
+
+
+def test_valid_gain_update_takes_effect_and_keeps_state(ros, tmp_path):
+    node = ros.start(SmcControllerNode, params_file(tmp_path, YAML, NAME, **CALM))
+    rig = ControllerRig(ros)
+    _running(rig)
+    rig.steps(20)
+    before = rig.commands()[-1]
+    state = node.controller.state.copy()
+    assert ros.set_parameter(NAME, 'kp', 9.0) == 'Set parameter successful'
+    assert node.controller.config.kp == 9.0 and node.get_parameter('kp').value == 9.0
+    assert list(node.controller.state) == list(state)        # integrators, filters kept
+    core = SmcController(node.controller.config, node.controller.control_period)
+    core.state[:] = state
+    expected = core.update(0.0, AxisMeasurement(0.0, rig.position, rig.p1, rig.p2, rig.pump,
+                                                0.0), Reference(rig.reference, 0.0))
+    assert rig.step()
+    assert rig.commands()[-1] == pytest.approx(expected, rel=1e-12)
+    assert rig.commands()[-1] != pytest.approx(before, rel=1e-6)   # the gain matters
+    assert ros.wait_for_log('parameters updated: kp', name=NAME)
+    assert ros.set_parameter(NAME, 'variant', 'classic') == 'Set parameter successful'
+    assert node.controller.name == 'smc'
+
+
+def test_exception_in_a_callback_publishes_neutral_and_propagates(ros, monkeypatch):
+    node = ros.start(SmcControllerNode, YAML)
+    rig = ControllerRig(ros)
+    _running(rig)
+
+    def broken(*args):
+        raise RuntimeError('law exploded')
+    monkeypatch.setattr(node.controller, 'update', broken)
+    with pytest.raises(RuntimeError, match='law exploded'):
+        rig.steps(5)
+    assert ros.spin_until(lambda: rig.commands()[-1] == 0.0, timeout=5.0)
+    assert ros.wait_for_log('neutral published', name=NAME, severity='ERROR')
+
+
+# -- the console script as a real process --------------------------------------------------------
+def _stop_while_driven(ros, rig, proc, signum):
+    """Signal ``proc`` while the rig keeps sending samples; return the exit code."""
+    proc.send_signal(signum)
+    end = time.monotonic() + 20.0
+    while proc.proc.poll() is None and time.monotonic() < end:
+        rig.sample()
+        ros.spin_for(1e-3)
+    code = proc.stop(signal.SIGKILL, timeout=5.0) if proc.proc.poll() is None else proc.proc.poll()
+    ros.spin_for(0.5)                    # the last commands still in flight
+    return code
+
+
+@pytest.mark.parametrize('signum', [signal.SIGINT, signal.SIGTERM])
+def test_signal_stops_the_process_with_a_final_neutral_command(ros, processes, signum):
+    proc = processes([NAME, *ros_args(YAML)])
+    rig = ControllerRig(ros, timeout=30.0)
+    assert rig.run_until(lambda: rig.commands() and rig.commands()[-1] != 0.0, timeout=30.0), \
+        proc.output()
+    code = _stop_while_driven(ros, rig, proc, signum)
+    output = proc.output()
+    assert code == 0, output
+    assert 'Traceback' not in output, output
+    assert 'shutdown: neutral published' in output
+    # Samples kept coming until the end: the last command is the one of the shutdown.
+    assert rig.commands()[-1] == 0.0
+    assert any(u != 0.0 for u in rig.commands()[-20:-1]), 'the node was not computing'
+
+
+def test_invalid_parameter_file_exits_1_naming_the_parameter(processes, tmp_path):
+    bad = tmp_path / 'smc.yaml'
+    bad.write_text(YAML.read_text().replace('kp: 4.5', 'kpp: 4.5'))
+    proc = processes([NAME, *ros_args(bad)])
+    assert proc.proc.wait(timeout=60) == 1, proc.output()
+    fatal = [line for line in proc.output().splitlines() if '[FATAL]' in line]
+    assert fatal and 'kpp' in fatal[0], proc.output()
+    assert 'Traceback' not in proc.output()
