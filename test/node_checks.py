@@ -282,6 +282,24 @@ class ControllerRig:
             self.step(period)
         return True
 
+    def stop_while_driven(self, proc: Any, signum: int, timeout: float = 20.0) -> int:
+        """Signal node process ``proc`` while samples keep coming; return its exit code.
+
+        A process still running after ``timeout`` is killed (-9). The commands still in
+        flight are collected before this returns.
+        """
+        proc.send_signal(signum)
+        end = time.monotonic() + timeout
+        while proc.proc.poll() is None and time.monotonic() < end:
+            self.sample()
+            self.ros.spin_for(1e-3)
+        code = proc.proc.poll()
+        if code is None:
+            proc.kill()
+            code = -9
+        self.ros.spin_for(0.5)
+        return code
+
     def commands(self) -> list[float]:
         """Return every valve command received so far."""
         return [m.data for m in self._commands]

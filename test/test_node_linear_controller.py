@@ -100,11 +100,14 @@ def test_stale_measurement_gives_neutral_and_warns(ros):
     diagnostics = collect_diagnostics(ros)
     rig = ControllerRig(ros)
     _running(rig)
+    text = 'neutral command: no position for more than 0.05 s'
+    logged = len(ros.logs(name=NAME, severity='WARN', contains=text))   # also at the start
     rig.send_position = False
     assert ros.spin_until(lambda: rig.commands()[-1] == 0.0, timeout=5.0)
     assert ros.spin_until(lambda: any(s['level'] == 1 and 'no position' in s['message']
                                       for s in node_statuses(diagnostics, NAME)), 5.0)
-    assert ros.wait_for_log('neutral command: no position for more than 0.05 s', name=NAME)
+    assert ros.spin_until(
+        lambda: len(ros.logs(name=NAME, severity='WARN', contains=text)) > logged, 5.0)
 
 
 def test_nan_position_gives_neutral(ros):
@@ -162,6 +165,7 @@ def test_valid_update_takes_effect_and_keeps_the_integrator(ros, tmp_path):
     rig = ControllerRig(ros)
     _running(rig)
     rig.steps(30)
+    ros.spin_for(0.3)                    # a sample the rig sent ahead is computed by now
     state = node.controller.state.copy()
     assert any(state[1:] != 0.0)     # the PI and the filters hold something to keep
     assert ros.set_parameter(NAME, 'kv', 0.2) == 'Set parameter successful'
@@ -228,18 +232,17 @@ def test_reasons_are_logged_again_after_a_recovery(ros, tmp_path):
 
 # -- the console script as a real process --------------------------------------------------------
 @pytest.mark.parametrize('signum', [signal.SIGINT, signal.SIGTERM])
-def test_signal_stops_the_process_with_a_final_neutral_command(ros, processes, signum):
-    proc = processes([NAME, *ros_args(YAML)])
+def test_signal_stops_the_process_with_a_final_neutral_command(ros, processes, tmp_path,
+                                                               signum):
+    # The shipped file, then CALM: a loaded machine must not make the node neutral just
+    # before the signal (the final neutral command would then prove nothing).
+    calm = tmp_path / 'calm.yaml'
+    calm.write_text(f'{NAME}:\n  ros__parameters:\n    stale_timeout: 2.0\n')
+    proc = processes([NAME, *ros_args(YAML, calm)])
     rig = ControllerRig(ros, timeout=30.0)
     assert rig.run_until(lambda: rig.commands() and rig.commands()[-1] != 0.0, timeout=30.0), \
         proc.output()
-    proc.send_signal(signum)
-    end = time.monotonic() + 20.0
-    while proc.proc.poll() is None and time.monotonic() < end:
-        rig.sample()                    # samples keep coming until the node has stopped
-        ros.spin_for(1e-3)
-    code = proc.stop(signal.SIGKILL, timeout=5.0) if proc.proc.poll() is None else proc.proc.poll()
-    ros.spin_for(0.5)
+    code = rig.stop_while_driven(proc, signum)
     output = proc.output()
     assert code == 0, output
     assert 'Traceback' not in output, output

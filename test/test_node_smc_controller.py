@@ -106,20 +106,23 @@ def test_measurement_leads_to_the_core_controllers_command(ros, tmp_path):
                                      for s in node_statuses(diagnostics, NAME)))
 
 
+def _count(ros, text):
+    return len(ros.logs(name=NAME, severity='WARN', contains=text))
+
+
 def test_stale_position_gives_neutral_and_warns(ros):
     ros.start(SmcControllerNode, YAML)
     diagnostics = collect_diagnostics(ros)
     rig = ControllerRig(ros)
     _running(rig)
-    rig.run(1.2)        # past the throttle of the start-up warnings (the same reason)
-    logged = len(ros.logs(name=NAME, contains='no position'))
+    text = 'neutral command: no position for more than 0.05 s'
+    logged = _count(ros, text)          # the watchdog says it at the start, too
     rig.send_position = False
     # The watchdog notices within stale_timeout (0.05 s) plus its period.
     assert ros.spin_until(lambda: rig.commands()[-1] == 0.0, timeout=5.0)
     assert ros.spin_until(lambda: any(s['level'] == 1 and 'no position' in s['message']
                                       for s in node_statuses(diagnostics, NAME)), 5.0)
-    lines = ros.wait_for_log('no position', name=NAME, severity='WARN')
-    assert len(lines) == logged + 1 and lines[-1].startswith('neutral command')
+    assert ros.spin_until(lambda: _count(ros, text) > logged, timeout=5.0)
 
 
 def test_stale_reference_gives_neutral(ros):
@@ -127,12 +130,13 @@ def test_stale_reference_gives_neutral(ros):
     diagnostics = collect_diagnostics(ros)
     rig = ControllerRig(ros)
     _running(rig)
+    logged = _count(ros, 'neutral command: reference stale')
     rig.send_reference = False
     assert rig.run_until(lambda: rig.commands()[-1] == 0.0, timeout=5.0)
     count = len(rig.commands())
     rig.steps(20)
     assert set(rig.commands()[count:]) == {0.0}
-    assert ros.wait_for_log('neutral command: reference stale', name=NAME, severity='WARN')
+    assert rig.run_until(lambda: _count(ros, 'neutral command: reference stale') > logged, 5.0)
     assert rig.run_until(lambda: any(s['level'] == 1 and 'reference stale' in s['message']
                                      for s in node_statuses(diagnostics, NAME)))
 
@@ -209,6 +213,7 @@ def test_valid_gain_update_takes_effect_and_keeps_state(ros, tmp_path):
     rig = ControllerRig(ros)
     _running(rig)
     rig.steps(20)
+    ros.spin_for(0.3)                    # a sample the rig sent ahead is computed by now
     before = rig.commands()[-1]
     state = node.controller.state.copy()
     assert ros.set_parameter(NAME, 'kp', 9.0) == 'Set parameter successful'
@@ -241,25 +246,18 @@ def test_exception_in_a_callback_publishes_neutral_and_propagates(ros, monkeypat
 
 
 # -- the console script as a real process --------------------------------------------------------
-def _stop_while_driven(ros, rig, proc, signum):
-    """Signal ``proc`` while the rig keeps sending samples; return the exit code."""
-    proc.send_signal(signum)
-    end = time.monotonic() + 20.0
-    while proc.proc.poll() is None and time.monotonic() < end:
-        rig.sample()
-        ros.spin_for(1e-3)
-    code = proc.stop(signal.SIGKILL, timeout=5.0) if proc.proc.poll() is None else proc.proc.poll()
-    ros.spin_for(0.5)                    # the last commands still in flight
-    return code
-
-
 @pytest.mark.parametrize('signum', [signal.SIGINT, signal.SIGTERM])
-def test_signal_stops_the_process_with_a_final_neutral_command(ros, processes, signum):
-    proc = processes([NAME, *ros_args(YAML)])
+def test_signal_stops_the_process_with_a_final_neutral_command(ros, processes, tmp_path,
+                                                               signum):
+    # The shipped file, then CALM: a loaded machine must not make the node neutral just
+    # before the signal (the final neutral command would then prove nothing).
+    calm = tmp_path / 'calm.yaml'
+    calm.write_text(f'{NAME}:\n  ros__parameters:\n    stale_timeout: 2.0\n')
+    proc = processes([NAME, *ros_args(YAML, calm)])
     rig = ControllerRig(ros, timeout=30.0)
     assert rig.run_until(lambda: rig.commands() and rig.commands()[-1] != 0.0, timeout=30.0), \
         proc.output()
-    code = _stop_while_driven(ros, rig, proc, signum)
+    code = rig.stop_while_driven(proc, signum)
     output = proc.output()
     assert code == 0, output
     assert 'Traceback' not in output, output
