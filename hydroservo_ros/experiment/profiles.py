@@ -12,20 +12,30 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""Reference profiles: hold, step, sine and trapezoid, clamped to the stroke.
+"""Reference profiles: hold, step, sine, trapezoid and excite, clamped to the stroke.
 
 Positions in metres, velocities in m/s (exact derivatives of the profile, zero where the
 profile is clamped). Used by the lockstep runner and by the reference node.
+
+``excite`` is the identification experiment of docs/identification.md: a closed-loop
+reference, so the controller keeps the rig near its operating point while the valve command
+sweeps the flow, dead-zone and friction regimes. Over ``excite_duration`` it runs three equal
+phases: a multisine (Schroeder phases, flat spectrum up to ``excite_bandwidth``), small steps
+of +-``excite_step`` and +-2 ``excite_step`` (the controller's integral action drives the valve
+slowly through the dead zone in both directions), and a slow triangle of height
++-``amplitude`` (friction at low speed and at velocity reversal); then it holds ``offset``. The
+reference never leaves [``position_min``, ``position_max``], whatever the other parameters.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+import functools
 
 from hydroservo_ros.params import param
 import numpy as np
 
-PROFILE_KINDS = ('hold', 'step', 'sine', 'trapezoid')
+PROFILE_KINDS = ('hold', 'step', 'sine', 'trapezoid', 'excite')
 
 
 @dataclass(frozen=True)
@@ -37,6 +47,9 @@ class ProfileParams:
     * sine: x = offset + amplitude sin(2 pi frequency (t - start_delay)) from start_delay on.
     * trapezoid: from start_delay, repeat: ramp from offset to offset + amplitude in
       ramp_time, hold hold_time, ramp back in ramp_time, hold hold_time.
+    * excite: from start_delay, the identification sequence of the module docstring
+      (multisine of peak amplitude, steps of excite_step, triangle of height amplitude), each
+      excite_duration / 3 long; then offset. Always within [position_min, position_max].
     """
 
     kind: str = param('sine', '-', 'paper Figs 4-9', 'profile shape', choices=PROFILE_KINDS)
@@ -51,6 +64,16 @@ class ProfileParams:
                              high=1.0e3)
     start_delay: float = param(1.0, 's', 'assumed', 'time before the profile starts',
                                low=0.0, high=1.0e4)
+    excite_duration: float = param(30.0, 's', 'assumed', 'excite: length of the whole sequence',
+                                   low=0.3, high=1.0e4)
+    excite_bandwidth: float = param(1.0, 'Hz', 'assumed',
+                                    'excite: highest multisine frequency', low=0.01, high=50.0)
+    excite_step: float = param(0.003, 'm', 'assumed', 'excite: size of the small steps',
+                               low=0.0, high=1.0)
+    position_min: float = param(0.02, 'm', 'assumed (guard)',
+                                'excite: lowest reference position', low=0.0, high=5.0)
+    position_max: float = param(0.38, 'm', 'assumed (guard)',
+                                'excite: highest reference position', low=0.0, high=5.0)
 
 
 def evaluate(profile: ProfileParams, t: np.ndarray | float,
@@ -81,7 +104,52 @@ def evaluate(profile: ProfileParams, t: np.ndarray | float,
         slope = np.select([up, down], [a / r, -a / r], 0.0)
         pos = np.where(on, x0 + a * frac, x0)
         vel = np.where(on, slope, 0.0)
+    elif profile.kind == 'excite':
+        pos, vel = _excite(profile, tau)
+        lo, hi = profile.position_min, profile.position_max
+        guarded = (pos < lo) | (pos > hi)
+        pos, vel = np.clip(pos, lo, hi), np.where(guarded, 0.0, vel)
     else:
         raise ValueError(f'unknown profile kind {profile.kind!r}; allowed: {PROFILE_KINDS}')
     clamped = (pos < 0.0) | (pos > stroke)
     return np.clip(pos, 0.0, stroke), np.where(clamped, 0.0, vel)
+
+
+@functools.lru_cache(maxsize=64)
+def _multisine(n: int) -> tuple[np.ndarray, float]:
+    """Schroeder phases of an n-component multisine and its peak over one period."""
+    k = np.arange(1, n + 1)
+    phases = -np.pi * k * (k - 1) / n
+    grid = np.linspace(0.0, 1.0, 64 * n + 256, endpoint=False)
+    peak = np.abs(np.sin(2.0 * np.pi * np.outer(grid, k) + phases).sum(axis=1)).max()
+    # The grid misses the true peak by at most its slope times half a grid step.
+    peak += np.pi * n * (n + 1) / (64 * n + 256)
+    return phases, float(peak)
+
+
+def _excite(profile: ProfileParams, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Identification sequence at profile times ``tau`` (before the position guard)."""
+    a, x0, s = profile.amplitude, profile.offset, profile.excite_step
+    phase = profile.excite_duration / 3.0
+    pos, vel = np.full_like(tau, x0), np.zeros_like(tau)
+    # Phase 1: multisine, frequencies k / phase up to the bandwidth, peak |a|.
+    one = (tau >= 0.0) & (tau < phase)
+    n = max(1, int(profile.excite_bandwidth * phase))
+    phases, peak = _multisine(n)
+    w = 2.0 * np.pi * np.arange(1, n + 1) / phase
+    arg = np.outer(tau[one], w) + phases
+    pos[one] = x0 + a / peak * np.sin(arg).sum(axis=1)
+    vel[one] = a / peak * (np.cos(arg) * w).sum(axis=1)
+    # Phase 2: steps 0, +s, 0, -s, 0, +2s, 0, -2s, each phase / 8 long.
+    two = (tau >= phase) & (tau < 2.0 * phase)
+    levels = np.array([0.0, 1.0, 0.0, -1.0, 0.0, 2.0, 0.0, -2.0])
+    idx = np.minimum(((tau[two] - phase) / phase * 8.0).astype(int), 7)
+    pos[two] = x0 + s * levels[idx]
+    # Phase 3: triangle 0 -> +a -> -a -> 0 at constant speed 4 |a| / phase.
+    three = (tau >= 2.0 * phase) & (tau < 3.0 * phase)
+    u = (tau[three] - 2.0 * phase) / phase  # 0 .. 1
+    tri = np.where(u < 0.25, 4.0 * u, np.where(u < 0.75, 2.0 - 4.0 * u, 4.0 * u - 4.0))
+    slope = np.where((u >= 0.25) & (u < 0.75), -4.0, 4.0)
+    pos[three] = x0 + a * tri
+    vel[three] = a * slope / phase
+    return pos, vel
