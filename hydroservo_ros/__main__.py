@@ -49,6 +49,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     'sweep': ('hydroservo_ros.experiment.sweep',
               'Monte Carlo robustness sweep under parametric uncertainty'),
     'tune': ('hydroservo_ros.experiment.tune', 'optimize controller gains by simulation'),
+    'identify': ('hydroservo_ros.identification.cli',
+                 'fit the bench model to recorded bags: an identified bench file'),
 }
 
 

@@ -604,7 +604,7 @@ def identify(bench: BenchParams, axis: str, recordings: Sequence[Recording],
     for i, c in enumerate(full.coords):
         zi, var = stats.get(i, (float(z[i]), math.inf))
         sd = math.sqrt(var) if math.isfinite(var) else math.inf
-        ok = _identified(c, zi, var, max_ci, max_factor)
+        ok = bool(_identified(c, zi, var, max_ci, max_factor))
         lo_z, hi_z = zi - Z95 * sd, zi + Z95 * sd
         if c.param.log:
             ci = (math.exp(lo_z), math.exp(hi_z)) if math.isfinite(sd) else (math.nan, math.nan)
