@@ -22,7 +22,7 @@ Arguments (``ros2 launch hydroservo_ros sim.launch.py --show-args``):
 * ``controller``: linear | smc; ``variant``: classic | feedforward | sigmoid (smc only);
 * ``axis``: compression | traction, the axis the reference and the controller drive (the
   plant simulates both; the other axis gets no command and holds neutral);
-* ``profile``: hold | step | sine | trapezoid (``profile.kind`` of the reference node; the
+* ``profile``: hold | step | sine | trapezoid | excite (``profile.kind`` of the reference node; the
   other profile keys come from config/reference.yaml);
 * ``record``: true to record the bench topics; ``recorder``: node (the rosbags recorder
   node, no rosbag2 needed) | ros2bag (``ros2 bag record -s mcap``); ``bag``: output
@@ -48,13 +48,13 @@ PACKAGE = 'hydroservo_ros'
 CONTROLLERS = ('linear', 'smc')
 VARIANTS = ('classic', 'feedforward', 'sigmoid')
 AXES = ('compression', 'traction')
-PROFILES = ('hold', 'step', 'sine', 'trapezoid')
+PROFILES = ('hold', 'step', 'sine', 'trapezoid', 'excite')
 
 ARGUMENTS = (
     ('controller', 'smc', 'position controller: linear | smc'),
     ('variant', 'sigmoid', 'sliding-mode variant (smc only): classic | feedforward | sigmoid'),
     ('axis', 'compression', 'axis driven by the reference and the controller'),
-    ('profile', 'sine', 'reference profile: hold | step | sine | trapezoid'),
+    ('profile', 'sine', 'reference profile: hold | step | sine | trapezoid | excite'),
     ('record', 'false', 'record the bench topics: true | false'),
     ('recorder', 'node', 'how to record: node (rosbags recorder node) | ros2bag'),
     ('bag', '', 'bag directory to create (empty: a dated name in the working directory)'),

@@ -63,7 +63,7 @@ def rig_bench(seed: int) -> BenchParams:
 
 
 def true_value(name: str) -> float:
-    """The rig's value of a fitted parameter (the leakage as its factor)."""
+    """Return the rig's value of a fitted parameter (the leakage as its factor)."""
     nominal = BenchParams()
     ax = nominal.compression
     base = {'k1_pos': ax.valve.k1_pos, 'k1_neg': ax.valve.k1_neg, 'k2_pos': ax.valve.k2_pos,
@@ -106,8 +106,8 @@ def test_excitation_crosses_the_dead_zone_both_ways(bags):
     rig = rig_bench(1).compression.valve
     above, below = cmd > rig.deadzone_pos, cmd < rig.deadzone_neg
     inside = ~above & ~below
-    entries = {'pos_up': np.sum(inside[:-1] & above[1:]), 'pos_down': np.sum(above[:-1]
-                                                                              & inside[1:]),
+    entries = {'pos_up': np.sum(inside[:-1] & above[1:]),
+               'pos_down': np.sum(above[:-1] & inside[1:]),
                'neg_down': np.sum(inside[:-1] & below[1:]),
                'neg_up': np.sum(below[:-1] & inside[1:])}
     assert min(entries.values()) >= 2, entries
@@ -137,7 +137,7 @@ def test_recovers_the_rig_and_reproduces_a_held_out_bag(bags):
 
 
 def test_unidentifiable_parameter_is_reported_not_guessed(bags):
-    """zeta (force zeta v|v|, a few N at these speeds) cannot be seen; Coulomb can."""
+    """The dynamic loss zeta v|v| (a few N at these speeds) cannot be seen; Coulomb can."""
     rig = rig_bench(1)
     start = replace_axis(rig, AXIS, friction=dataclasses.replace(
         rig.compression.friction, coulomb=250.0, zeta=3000.0),
@@ -234,5 +234,5 @@ def test_reference_node_gets_the_excitation_through_its_parameters():
     names = {name for name, *_ in iter_specs(ReferenceNodeParams)}
     assert {'profile.kind', 'profile.excite_duration', 'profile.excite_bandwidth',
             'profile.excite_step', 'profile.position_min', 'profile.position_max'} <= names
-    spec = dict((n, s) for n, _, s, _ in iter_specs(ReferenceNodeParams))['profile.kind']
+    spec = {n: s for n, _, s, _ in iter_specs(ReferenceNodeParams)}['profile.kind']
     assert 'excite' in spec.choices

@@ -321,7 +321,7 @@ def simulate(bench: BenchParams, axis: str, rec: Recording, horizon: float) -> t
 
 
 def nrmse(sim: np.ndarray, meas: np.ndarray) -> float:
-    """Return RMS(sim - meas) / std(meas), the normalised error of MATLAB's ``compare``."""
+    """Return the normalised error RMS(sim - meas) / std(meas) (as MATLAB's ``compare``)."""
     spread = float(np.std(meas))
     if not math.isfinite(spread) or spread == 0.0:
         return math.nan
@@ -329,7 +329,7 @@ def nrmse(sim: np.ndarray, meas: np.ndarray) -> float:
 
 
 def score(bench: BenchParams, axis: str, rec: Recording, horizon: float) -> dict[str, float]:
-    """Return the NRMSE of each channel of ``rec`` simulated on ``bench`` (see :func:`simulate`)."""
+    """Return the NRMSE of each channel of ``rec`` replayed on ``bench`` (:func:`simulate`)."""
     sim, mask = simulate(bench, axis, rec, horizon)
     return {ch: nrmse(sim[mask, i], rec.y[mask, i]) for i, ch in enumerate(CHANNELS)}
 
@@ -382,7 +382,7 @@ class Problem:
         return outs
 
     def residuals(self, z: Sequence[float]) -> np.ndarray:
-        """Return the weighted residuals (simulated - measured) / channel spread / sqrt(m)."""
+        """Return the weighted residuals: simulated minus measured, per channel spread."""
         self.evaluations += 1
         parts = []
         for rec, seg, out in zip(self.recordings, self.segments, self.outputs(self.bench_at(z))):
@@ -392,7 +392,9 @@ class Problem:
 
 
 def _correlation_time(r: np.ndarray, n_rec: Sequence[int]) -> float:
-    """Return 1 + 2 sum of the residuals' autocorrelation (up to its first zero), per channel.
+    """Return the covariance inflation 1 + 2 sum(autocorrelation of the residuals).
+
+    The sum runs up to the autocorrelation's first zero, per channel, and is averaged.
 
     The residuals of a model fitted at 1 kHz are far from white: the effective number of
     independent samples is smaller by this factor, and so the covariance larger.
