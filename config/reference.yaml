@@ -21,7 +21,7 @@ reference:
     # period of the /diagnostics status; allowed [0.1, 60] s
     diagnostics_period: 1.0
     profile:
-      # hold, step, sine or trapezoid
+      # hold, step, sine, trapezoid or excite (identification, docs/identification.md)
       kind: sine
       # step size, sine amplitude or trapezoid height; allowed [-5, 5] m
       amplitude: 0.05
@@ -35,3 +35,15 @@ reference:
       hold_time: 2.0
       # time before the profile starts; allowed [0, 10000] s
       start_delay: 1.0
+      # excite: length of the whole sequence (multisine, steps, ramps); allowed [0.3, 10000] s
+      excite_duration: 30.0
+      # excite: highest multisine frequency; allowed [0.01, 50] Hz
+      excite_bandwidth: 1.0
+      # excite: size of the small steps; allowed [0, 1] m
+      excite_step: 0.003
+      # excite: the reference stays within [position_min, position_max]; allowed [0, 5] m
+      position_min: 0.02
+      position_max: 0.38
+      # excite: measured position beyond the band by more than this stops the run (NaN
+      # reference: the controller goes neutral); allowed [0, 1] m
+      guard_margin: 0.01

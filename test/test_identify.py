@@ -236,3 +236,24 @@ def test_reference_node_gets_the_excitation_through_its_parameters():
             'profile.excite_step', 'profile.position_min', 'profile.position_max'} <= names
     spec = {n: s for n, _, s, _ in iter_specs(ReferenceNodeParams)}['profile.kind']
     assert 'excite' in spec.choices
+
+
+def test_excite_guard_stops_the_run_with_the_valve_neutral():
+    """A rig with 8x the flow the controller expects overshoots the guard: neutral from then."""
+    from hydroservo_ros.experiment.runner import run_axis
+    va = BenchParams().compression.valve
+    fast = replace_axis(BenchParams(), AXIS, valve=dataclasses.replace(
+        va, k1_pos=8 * va.k1_pos, k1_neg=8 * va.k1_neg, k2_pos=8 * va.k2_pos,
+        k2_neg=8 * va.k2_neg))
+    profile = ProfileParams(kind='excite', amplitude=0.05, offset=0.2, excite_duration=6.0,
+                            start_delay=0.2, position_min=0.17, position_max=0.23,
+                            guard_margin=0.005)
+    for force_python in (False, True):
+        ctrl = make_controller('smc_ff_sigmoid', BenchParams(), AXIS)
+        rec = run_axis(fast, AXIS, ctrl, profile, 2.0, force_python=force_python)
+        outside = (rec.position < 0.165) | (rec.position > 0.235)
+        assert outside.any()
+        k = int(np.argmax(outside))
+        assert k > 100  # it ran before the guard tripped
+        assert np.all(rec.command[k:] == 0.0) and rec.fault[k:].all()
+        assert not rec.fault[:k].any() and np.any(rec.command[:k] != 0.0)

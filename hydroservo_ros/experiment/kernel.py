@@ -43,3 +43,26 @@ def closed_loop(p, sp, state, period, max_step, ref_pos, ref_vel, z, kind, cp, c
         out_cmd[k] = u
         out_fault[k] = cs[FAULT] != 0.0
         rk4_period(p, state, u, period, max_step)
+
+
+@njit
+def guarded_closed_loop(p, sp, state, period, max_step, ref_pos, ref_vel, z, kind, cp, cs,
+                        guard_lo, guard_hi, out_state, out_meas, out_cmd, out_fault) -> None:
+    """:func:`closed_loop` with a position guard (the excite profile's).
+
+    From the first reading outside [guard_lo, guard_hi] on, the reference is NaN: the
+    controller latches a fault and commands neutral for the rest of the run.
+    """
+    meas = np.empty(out_meas.shape[1])
+    tripped = False
+    for k in range(ref_pos.shape[0]):
+        t = k * period
+        out_state[k, :] = state
+        measure(p, sp, state, z[k], meas)
+        out_meas[k, :] = meas
+        tripped = tripped or not (guard_lo <= meas[0] <= guard_hi)
+        r, rv = (np.nan, np.nan) if tripped else (ref_pos[k], ref_vel[k])
+        u = controller_step(kind, cp, cs, t, meas, r, rv)
+        out_cmd[k] = u
+        out_fault[k] = cs[FAULT] != 0.0
+        rk4_period(p, state, u, period, max_step)

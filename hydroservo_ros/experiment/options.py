@@ -29,7 +29,7 @@ from hydroservo_ros.params import check_value, spec_of
 #: The numeric profile parameters, each an option ``--<name-with-dashes>``.
 PROFILE_FIELDS = ('amplitude', 'offset', 'frequency', 'ramp_time', 'hold_time', 'start_delay',
                   'excite_duration', 'excite_bandwidth', 'excite_step', 'position_min',
-                  'position_max')
+                  'position_max', 'guard_margin')
 
 
 def add_profile_arguments(parser: argparse.ArgumentParser,

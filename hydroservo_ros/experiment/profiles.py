@@ -24,7 +24,10 @@ phases: a multisine (Schroeder phases, flat spectrum up to ``excite_bandwidth``)
 of +-``excite_step`` and +-2 ``excite_step`` (the controller's integral action drives the valve
 slowly through the dead zone in both directions), and a slow triangle of height
 +-``amplitude`` (friction at low speed and at velocity reversal); then it holds ``offset``. The
-reference never leaves [``position_min``, ``position_max``], whatever the other parameters.
+reference never leaves [``position_min``, ``position_max``], whatever the other parameters,
+and the measured position is guarded: once it leaves that band by more than ``guard_margin``
+(:func:`guard_band`, :func:`guarded`), the reference turns NaN for good, every controller then
+latches a fault and commands neutral (0), and the run has stopped safely.
 """
 
 from __future__ import annotations
@@ -74,6 +77,25 @@ class ProfileParams:
                                 'excite: lowest reference position', low=0.0, high=5.0)
     position_max: float = param(0.38, 'm', 'assumed (guard)',
                                 'excite: highest reference position', low=0.0, high=5.0)
+    guard_margin: float = param(
+        0.01, 'm', 'assumed (guard)',
+        'excite: the experiment stops (reference NaN, so the controller latches a fault and '
+        'holds the valve neutral) when the measured position leaves '
+        '[position_min - guard_margin, position_max + guard_margin]', low=0.0, high=1.0)
+
+
+def guard_band(profile: ProfileParams) -> tuple[float, float]:
+    """Return the measured positions [m] outside which the profile stops (+-inf: no guard)."""
+    if profile.kind != 'excite':
+        return -np.inf, np.inf
+    return (profile.position_min - profile.guard_margin,
+            profile.position_max + profile.guard_margin)
+
+
+def guarded(profile: ProfileParams, position: float) -> bool:
+    """Return True when a measured ``position`` [m] trips the profile's guard."""
+    lo, hi = guard_band(profile)
+    return not lo <= position <= hi
 
 
 def evaluate(profile: ProfileParams, t: np.ndarray | float,

@@ -30,8 +30,8 @@ from typing import Mapping
 
 import hydroservo_ros
 from hydroservo_ros.control.base import Controller, KernelController
-from hydroservo_ros.experiment.kernel import closed_loop
-from hydroservo_ros.experiment.profiles import evaluate, ProfileParams
+from hydroservo_ros.experiment.kernel import closed_loop, guarded_closed_loop
+from hydroservo_ros.experiment.profiles import evaluate, guard_band, ProfileParams
 from hydroservo_ros.experiment.record import AxisRecord, RunRecord
 from hydroservo_ros.model import layout as L
 from hydroservo_ros.model._jit import backend
@@ -81,18 +81,29 @@ def run_axis(bench: BenchParams, name: str, controller: Controller, profile: Pro
     cmd = np.empty(n)
     fault = np.zeros(n, dtype=np.bool_)
     controller.reset()
-    if isinstance(controller, KernelController) and not force_python:
+    guard_lo, guard_hi = guard_band(profile)
+    guard = math.isfinite(guard_lo) or math.isfinite(guard_hi)
+    if isinstance(controller, KernelController) and not force_python and guard:
+        guarded_closed_loop(plant.params, plant.sensor_params, plant.state, control_period,
+                            plant.max_step, ref_pos, ref_vel, noise, controller.kind,
+                            controller.params, controller.state, guard_lo, guard_hi, state,
+                            meas, cmd, fault)
+    elif isinstance(controller, KernelController) and not force_python:
         closed_loop(plant.params, plant.sensor_params, plant.state, control_period, plant.max_step,
                     ref_pos, ref_vel, noise, controller.kind, controller.params,
                     controller.state, state, meas, cmd, fault)
     else:
+        tripped = False
         for k in range(n):
             state[k] = plant.state
             m = plant.measure(noise[k])
             meas[k] = m
             reading = AxisMeasurement(t[k], *(float(v) for v in m))
-            u = float(controller.update(t[k], reading, Reference(ref_pos[k], ref_vel[k])))
-            if not math.isfinite(u):
+            # The excite profile's guard: a NaN reference makes the controller go neutral.
+            tripped = tripped or not guard_lo <= m[L.M_POSITION] <= guard_hi
+            ref = Reference(math.nan, math.nan) if tripped else Reference(ref_pos[k], ref_vel[k])
+            u = float(controller.update(t[k], reading, ref))
+            if tripped or not math.isfinite(u):
                 u = 0.0
             u = min(max(u, -1.0), 1.0)
             cmd[k] = u

@@ -17,7 +17,7 @@
     ros2 run hydroservo_ros reference --ros-args --params-file config/reference.yaml
     ros2 param set /reference profile.kind step        # switch the profile at run time
 
-The profile (hold, step, sine, trapezoid: :class:`hydroservo_ros.experiment.profiles.
+The profile (hold, step, sine, trapezoid, excite: :class:`hydroservo_ros.experiment.profiles.
 ProfileParams`, under ``profile.``) is evaluated by the core's ``profiles.evaluate`` at the
 time since the profile started, clamped to the axis' stroke, which is read from the bench
 parameter file (``bench_file``) so it is not a second copy of the number. With
@@ -26,6 +26,11 @@ message, so a plant that takes long to start (JIT compilation, a rig being power
 the whole profile, start delay included; until then the profile's value at time 0 is
 published. A valid profile update takes effect at the next sample; with ``restart_on_change``
 the profile time restarts (its ``start_delay`` counts again from the update).
+
+The excite profile (the identification experiment, docs/identification.md) has a position
+guard: once a measured position leaves its band (``profiles.guard_band``) the node publishes a
+NaN reference, so the controller latches a fault and holds the valve neutral, and reports ERROR
+on /diagnostics until a new profile is set.
 """
 
 from __future__ import annotations
@@ -34,7 +39,7 @@ import math
 from typing import Any
 
 from hydroservo_ros import messages, topics
-from hydroservo_ros.experiment.profiles import evaluate
+from hydroservo_ros.experiment.profiles import evaluate, guarded
 from hydroservo_ros.model.parameters import load_bench
 from hydroservo_ros.nodes.common import (BenchNode, COMMAND_QOS, ConfigPublisher,
                                          DiagnosticsPublisher, now_ns, NS_PER_S,
@@ -70,6 +75,7 @@ class ReferenceNode(BenchNode):
         self._published = 0
         self._clamped = 0
         self._last = (math.nan, math.nan)
+        self._guard_tripped = False
 
         from sensor_msgs.msg import JointState
         from std_msgs.msg import Header
@@ -107,12 +113,20 @@ class ReferenceNode(BenchNode):
         self._params = params
         self._make_timers(params, previous)
         if params.profile != previous.profile:
+            self._guard_tripped = False  # a new profile is the operator's restart
             if params.restart_on_change:
                 self._t0_ns = None
             self.get_logger().info(f'profile now {params.profile}')
         self._config.publish(flatten(params), stroke=self.stroke)
 
     def _on_position(self, msg: Any) -> None:
+        position = float(msg.position[0]) if len(msg.position) else math.nan
+        if not self._guard_tripped and guarded(self._params.profile, position):
+            # The excite guard: a NaN reference makes the controller latch a fault (neutral).
+            self._guard_tripped = True
+            self.get_logger().error(
+                f'position guard: {position:.4f} m left the band of the '
+                f'{self._params.profile.kind} profile; publishing NaN (controller neutral)')
         if not self._plant_seen:
             self._plant_seen = True
             self.get_logger().info(f'first {topics.position(self.axis)} message: profile '
@@ -127,6 +141,8 @@ class ReferenceNode(BenchNode):
         tau = 0.0 if self._t0_ns is None else (t - self._t0_ns) / NS_PER_S
         pos, vel = evaluate(profile, tau, self.stroke)
         pos, vel = float(pos), float(vel)
+        if self._guard_tripped:
+            pos = vel = math.nan
         msg = self._msg
         set_stamp(msg.header.stamp, t)
         msg.position[0] = pos
@@ -140,10 +156,13 @@ class ReferenceNode(BenchNode):
         p = self._params
         t = now_ns(self)
         elapsed = (t - self._t0_ns) / NS_PER_S if self._t0_ns is not None else 0.0
+        level = messages.WARN if self._clamped else messages.OK
+        text = 'clamped to the stroke' if self._clamped else 'OK'
+        if self._guard_tripped:
+            level, text = messages.ERROR, 'position guard tripped: reference NaN'
         self._diagnostics.publish([messages.DiagnosticStatusData(
-            level=messages.WARN if self._clamped else messages.OK,
-            name=f'{self.get_name()}: {self.axis}',
-            message='clamped to the stroke' if self._clamped else 'OK', hardware_id=self.axis,
+            level=level, name=f'{self.get_name()}: {self.axis}',
+            message=text, hardware_id=self.axis,
             values={'profile': p.profile.kind, 'profile_time_s': f'{elapsed:.3f}',
                     'position_m': f'{self._last[0]:.6f}',
                     'velocity_m_s': f'{self._last[1]:.6f}',
