@@ -162,7 +162,7 @@ def test_a_bag_without_motion_identifies_no_flow_gain(tmp_path):
     assert result.bench.compression.valve.k1_pos == BenchParams().compression.valve.k1_pos
 
 
-def test_cli_writes_a_bench_that_experiment_accepts(bags, tmp_path, capsys):
+def test_cli_writes_a_bench_that_experiment_and_plant_sim_accept(bags, tmp_path, capsys, ros):
     start_file = tmp_path / 'start.yaml'
     rig = rig_bench(1)
     start = replace_axis(rig, AXIS, friction=dataclasses.replace(
@@ -188,6 +188,12 @@ def test_cli_writes_a_bench_that_experiment_accepts(bags, tmp_path, capsys):
                  '--excite-duration', '3', '--out', str(tmp_path / 'run')])
     assert code == 0
     assert (tmp_path / 'run' / 'bag').is_dir()
+    # plant_sim takes it as its --params-file (real rclpy node, as ros2 run builds it).
+    from hydroservo_ros.nodes.plant_sim import PlantSimNode
+    node = ros.start(PlantSimNode, out)
+    assert node.bench == bench
+    assert node.get_parameter('compression.friction.coulomb').value == \
+        bench.compression.friction.coulomb
 
 
 def test_cli_rejects_unknown_fit_item(bags, tmp_path, capsys):
