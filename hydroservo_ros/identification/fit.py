@@ -65,12 +65,16 @@ class FitParameter:
         paths: Dotted bench paths it sets ('{axis}' is the identified axis).
         log: Fitted as a log factor on the start values (all ``paths`` scale together).
         diff_step: Relative finite-difference step of the Jacobian.
+        edge: The outputs jump where the parameter passes a recorded command (a dead-zone
+            edge): the cost is a staircase, so the gradient fit is polished by a direct
+            search (:func:`_polish`).
     """
 
     name: str
     paths: tuple[str, ...]
     log: bool = False
     diff_step: float = 1e-3
+    edge: bool = False
 
 
 def _p(name: str, path: str, **kw: Any) -> FitParameter:
@@ -85,8 +89,8 @@ PARAMETERS: dict[str, FitParameter] = {p.name: p for p in (
     _p('k2_neg', '{axis}.valve.k2_neg'),
     # The flows jump at the dead-zone edges: a step that moves the edge past a few recorded
     # commands sees the slope, a tiny one sees nothing.
-    _p('deadzone_pos', '{axis}.valve.deadzone_pos', diff_step=1e-2),
-    _p('deadzone_neg', '{axis}.valve.deadzone_neg', diff_step=1e-2),
+    _p('deadzone_pos', '{axis}.valve.deadzone_pos', diff_step=1e-2, edge=True),
+    _p('deadzone_neg', '{axis}.valve.deadzone_neg', diff_step=1e-2, edge=True),
     _p('coulomb', '{axis}.friction.coulomb'),
     _p('viscous', '{axis}.friction.viscous'),
     _p('zeta', '{axis}.friction.zeta'),
@@ -183,8 +187,13 @@ class _Coordinate:
         value = start[0]
         span = (spec.high - spec.low) if spec.high is not None and spec.low is not None else 1.0
         scale = value if value != 0.0 else 1e-3 * span
-        lo = -math.inf if spec.low is None else spec.low / scale
-        hi = math.inf if spec.high is None else spec.high / scale
+        low = -math.inf if spec.low is None else spec.low
+        high = math.inf if spec.high is None else spec.high
+        if paths[0].rpartition('.')[2].startswith('deadzone_'):
+            # ValveParams.validate: the dead zone lies inside +-xv_max.
+            edge = float(_get(bench, paths[0].rpartition('.')[0]).xv_max) - 1e-3
+            low, high = max(low, -edge), min(high, edge)
+        lo, hi = low / scale, high / scale
         lower, upper = min(lo, hi), max(lo, hi)
         return cls(param, paths, start, scale, value / scale, lower, upper, spec.unit)
 
@@ -577,11 +586,11 @@ def identify(bench: BenchParams, axis: str, recordings: Sequence[Recording],
                             method='trf', x_scale=1.0, max_nfev=max_nfev, verbose=verbose)
         message = res.message
         z[free] = res.x
+        r = _polish(full, z, free, res.fun)
         n_rec = [int(s.mask.sum()) for s in full.segments]
-        inflation = _correlation_time(res.fun * math.sqrt(full.size), n_rec)
-        zero = np.zeros(len(free))
-        jac = _jacobian(_Sub(full, free, z), zero + res.x, res.fun)
-        cov, var = _statistics(jac, res.fun, inflation)
+        inflation = _correlation_time(r * math.sqrt(full.size), n_rec)
+        jac = _jacobian(_Sub(full, free, z), z[free].copy(), r)
+        cov, var = _statistics(jac, r, inflation)
         bad = []
         for k, i in enumerate(free):
             stats[i] = (float(z[i]), float(var[k]))
@@ -625,6 +634,34 @@ def identify(bench: BenchParams, axis: str, recordings: Sequence[Recording],
     start_nrmse = {r.name: score(bench, axis, r, horizon) for r in recordings}
     return Result(axis, identified, bench, estimates, corr_pairs, fit_nrmse, start_nrmse,
                   horizon, inflation, full.evaluations, message)
+
+
+def _polish(problem: Problem, z: np.ndarray, free: list[int], r: np.ndarray) -> np.ndarray:
+    """Refine the edge parameters (dead zone) in place by a nested grid search.
+
+    Between two recorded commands the cost does not depend on a dead-zone edge at all, so
+    the finite-difference gradient sees the edge only through a coarse step (1 %). A search
+    on grids of +-2 %, +-0.2 % and +-0.02 % around the estimate finds the step of the
+    staircase with the lowest cost. Returns the residuals at the refined point.
+    """
+    best = float(r @ r)
+    for i in free:
+        c = problem.coords[i]
+        if not c.param.edge:
+            continue
+        for width in (2e-2, 2e-3, 2e-4):
+            centre = z[i]
+            for zi in centre * (1.0 + width * np.linspace(-1.0, 1.0, 11)):
+                if not c.lower <= zi <= c.upper or zi == centre:
+                    continue
+                trial = z.copy()
+                trial[i] = zi
+                rt = problem.residuals(trial)
+                cost = float(rt @ rt)
+                if cost < best:
+                    best, r = cost, rt
+                    z[i] = zi
+    return r
 
 
 class _Sub:
