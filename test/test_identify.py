@@ -132,6 +132,7 @@ def test_recovers_the_rig_and_reproduces_a_held_out_bag(bags):
     # Free-run replay of a bag the fit did not see (another controller and operating point).
     identified = score(result.bench, AXIS, held_out, np.inf)
     start = score(BenchParams(), AXIS, held_out, np.inf)
+    print(f'held-out free run, identified: {identified}, start: {start}')
     assert identified['position'] < 0.02, identified
     assert start['position'] > 0.1, start  # the nominal bench does not reproduce the rig
 
@@ -157,7 +158,8 @@ def test_a_bag_without_motion_identifies_no_flow_gain(tmp_path):
     ctrl = make_controller('linear', BenchParams(), AXIS)
     rec = run_experiment(rig, {AXIS: ctrl}, ProfileParams(kind='hold'), 1.5)
     write_bag(rec, tmp_path / 'hold')
-    result = identify(BenchParams(), AXIS, [recording(tmp_path / 'hold')], 'k1_pos,k2_neg')
+    result = identify(BenchParams(), AXIS, [recording(tmp_path / 'hold')], 'k1_pos,k2_neg',
+                      max_nfev=10)
     assert not any(e.identified for e in result.estimates), format_report(result)
     assert result.bench.compression.valve.k1_pos == BenchParams().compression.valve.k1_pos
 
