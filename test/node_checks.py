@@ -119,15 +119,18 @@ def type_name(msg_class: Any) -> str:
 
 
 def check_endpoints(ros: Any, node: Any, publishes: Iterable[str],
-                    subscribes: Iterable[str]) -> None:
+                    subscribes: Iterable[str], ignore: Iterable[str] = ()) -> None:
     """Check the node publishes/subscribes exactly these topics, with the table's types/QoS.
 
     Reads the node's own endpoints (the QoS it asked for, depth included: DDS discovery does
     not carry the depth) and checks the probe sees the same topics and types in the graph.
+    Topics in ``ignore`` (e.g. a lifecycle node's ``/<node>/transition_event``) are not
+    checked, like the built-in /rosout and /parameter_events.
     """
     table = topics.all_topics(AXES)
-    pubs = {p.topic_name: p for p in node.publishers if p.topic_name not in BUILTIN_TOPICS}
-    subs = {s.topic_name: s for s in node.subscriptions if s.topic_name not in BUILTIN_TOPICS}
+    skip = set(BUILTIN_TOPICS) | set(ignore)
+    pubs = {p.topic_name: p for p in node.publishers if p.topic_name not in skip}
+    subs = {s.topic_name: s for s in node.subscriptions if s.topic_name not in skip}
     assert set(pubs) == set(publishes), sorted(pubs)
     assert set(subs) == set(subscribes), sorted(subs)
     for endpoints, subscriber in ((pubs, False), (subs, True)):
@@ -218,3 +221,49 @@ class ControllerRig:
     def commands(self) -> list[float]:
         """Return every valve command received so far."""
         return [m.data for m in self._commands]
+
+
+class LifecycleClient:
+    """Drives a lifecycle node through its services, as ``ros2 lifecycle set/get`` do.
+
+    Clients of ``/<node>/change_state`` and ``/<node>/get_state`` (lifecycle_msgs) on the
+    probe node of ``ros``; every call spins the graph until the answer arrived.
+
+    Args:
+        ros: The :class:`ros_harness.RosGraph`.
+        node: Fully qualified node name, e.g. ``'/can_bridge'``.
+        timeout: Largest wait for the services and for each answer [s].
+    """
+
+    def __init__(self, ros: Any, node: str, timeout: float = 10.0) -> None:
+        from lifecycle_msgs.srv import ChangeState, GetState
+        self.ros = ros
+        self.node = node
+        self.timeout = timeout
+        self._change = ros.probe.create_client(ChangeState, f'{node}/change_state')
+        self._get = ros.probe.create_client(GetState, f'{node}/get_state')
+        for client in (self._change, self._get):
+            assert ros.spin_until(client.service_is_ready, timeout), \
+                f'{client.srv_name} not available after {timeout} s'
+
+    def _call(self, client: Any, request: Any) -> Any:
+        future = client.call_async(request)
+        assert self.ros.spin_until(future.done, self.timeout), \
+            f'no answer from {client.srv_name} after {self.timeout} s'
+        return future.result()
+
+    def change(self, transition: str) -> bool:
+        """Request a transition by its label (configure, activate, ...); True on success.
+
+        False when the transition failed or does not exist from the current state, which is
+        what ``ros2 lifecycle set`` reports as "Transitioning failed".
+        """
+        from lifecycle_msgs.srv import ChangeState
+        request = ChangeState.Request()
+        request.transition.label = transition
+        return bool(self._call(self._change, request).success)
+
+    def state(self) -> str:
+        """Return the label of the node's current state: unconfigured, inactive, active..."""
+        from lifecycle_msgs.srv import GetState
+        return self._call(self._get, GetState.Request()).current_state.label

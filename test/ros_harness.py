@@ -46,6 +46,11 @@ CONFIG = ROOT / 'config'
 BIN = Path(sys.executable).parent
 
 SEVERITY = {'DEBUG': 10, 'INFO': 20, 'WARN': 30, 'ERROR': 40, 'FATAL': 50}
+#: Timeout of every spin_once of spin_for/spin_until [s]. Always the same value: rclpy's
+#: Executor.wait_for_ready_callbacks starts a new wait (dropping the ready callbacks it has
+#: not run yet) whenever the arguments change, so a varying timeout would only ever run the
+#: first ready callback (the timers, then the first subscription) and starve the others.
+SPIN_STEP = 0.002
 
 
 def ros_args(*files: Path | str, **params: Any) -> list[str]:
@@ -115,11 +120,8 @@ class RosGraph:
     def spin_for(self, seconds: float) -> None:
         """Run callbacks as they become ready for ``seconds`` of wall time."""
         end = time.monotonic() + seconds
-        while True:
-            left = end - time.monotonic()
-            if left <= 0.0:
-                return
-            self.executor.spin_once(timeout_sec=min(left, 0.01))
+        while time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=SPIN_STEP)
 
     def spin_until(self, condition: Callable[[], bool], timeout: float = 10.0) -> bool:
         """Spin until ``condition()`` holds (True) or ``timeout`` seconds passed (False)."""
@@ -127,7 +129,7 @@ class RosGraph:
         while not condition():
             if time.monotonic() >= end:
                 return False
-            self.executor.spin_once(timeout_sec=0.005)
+            self.executor.spin_once(timeout_sec=SPIN_STEP)
         return True
 
     # -- talking to the nodes ------------------------------------------------------------------

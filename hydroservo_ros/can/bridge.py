@@ -49,6 +49,11 @@ disable them), so a stray user config could e.g. switch on ``receive_own_message
 socketcan the bitrate is a property of the link (``ip link set can0 type can bitrate
 500000``); python-can ignores the argument there.
 
+Reports (watchdog timeouts, invalid commands, bus failures, reconnects, state changes) go to
+the ``logger`` the core is given: the can_bridge node passes a ``logging.Logger`` whose handler
+forwards to the node's ROS logger, so they reach /rosout; without one, to this module's
+``logging`` logger. The core itself never imports rclpy.
+
 Units: s for every time and age, Hz for rates, SI for measurements.
 """
 
@@ -289,7 +294,7 @@ class _Listener(can.Listener):
         try:
             self._core._on_rx_error(exc, self.generation)
         except Exception:  # noqa: BLE001 - the receive thread must survive
-            log.exception('error in the receive error handler')
+            self._core.log.exception('error in the receive error handler')
         time.sleep(0.01)  # a closed bus raises at once: do not spin
 
 
@@ -319,6 +324,10 @@ class BridgeCore:
             change.
         on_status: ``hook(RigStatus)`` called for every valid rig status frame.
         bus_factory: Returns an open bus; default :func:`open_bus` with the parameters.
+        logger: Where the core reports (timeouts, invalid commands, bus failures, state
+            changes): a ``logging.Logger`` or ``LoggerAdapter``. The can_bridge node passes
+            one that forwards to its ROS logger (/rosout); default: this module's logger.
+            Called from the thread that calls the core, and from the receive thread.
     """
 
     def __init__(self, params: BridgeParams, *, base_dir: str | Path | None = None,
@@ -326,8 +335,10 @@ class BridgeCore:
                  on_measurement: MeasurementHook | None = None,
                  on_state_change: StateHook | None = None,
                  on_status: StatusHook | None = None,
-                 bus_factory: BusFactory | None = None) -> None:
+                 bus_factory: BusFactory | None = None,
+                 logger: logging.Logger | logging.LoggerAdapter | None = None) -> None:
         self.params = params
+        self.log = logger if logger is not None else log
         self.base_dir = base_dir
         self.clock = clock
         self.threaded_rx = threaded_rx
@@ -532,7 +543,7 @@ class BridgeCore:
             v = math.nan
         if not math.isfinite(v) or abs(v) > 1.0:
             self.counters['invalid_command'] += 1
-            log.warning('invalid valve command %r for %s replaced by neutral', value, axis)
+            self.log.warning('invalid valve command %r for %s replaced by neutral', value, axis)
             v = 0.0
         self._commands[axis] = (v, now)
 
@@ -596,7 +607,8 @@ class BridgeCore:
             if not self._timed_out[axis]:
                 self._timed_out[axis] = True
                 self.counters['watchdog_timeout'] += 1
-                log.warning('valve command of %s timed out (%.3f s): sending neutral', axis, age)
+                self.log.warning('valve command of %s timed out (%.3f s): sending neutral',
+                                 axis, age)
             return 0.0
         self._timed_out[axis] = False
         return value
@@ -623,7 +635,7 @@ class BridgeCore:
                 self._bus.send(msg, timeout=self.params.send_timeout)
             except Exception as exc:  # noqa: BLE001 - best effort on a failing bus
                 self.counters['tx_error'] += 1
-                log.warning('could not send neutral for %s: %s', axis, exc)
+                self.log.warning('could not send neutral for %s: %s', axis, exc)
                 continue
             self._sent[axis] = 0.0
             self.counters['frames_tx'] += 1
@@ -664,8 +676,8 @@ class BridgeCore:
             if state is not None and state != self._bus_state:
                 if self._bus_state is not None:
                     self.counters['bus_state_change'] += 1
-                    log.warning('CAN controller state %s -> %s', self._bus_state.name,
-                                state.name)
+                    self.log.warning('CAN controller state %s -> %s', self._bus_state.name,
+                                     state.name)
                 self._bus_state = state
             if state is can.BusState.ERROR:
                 self._bus_failure(now, 'bus state ERROR (bus-off)')
@@ -674,7 +686,7 @@ class BridgeCore:
         """Report, try to send neutral, close the bus and schedule a reconnect."""
         self.counters['bus_error'] += 1
         self.last_error = reason
-        log.error('CAN bus failure: %s', reason)
+        self.log.error('CAN bus failure: %s', reason)
         self._set_state(BridgeState.ERROR, reason)
         self._send_neutral()
         self._close_bus()
@@ -693,7 +705,7 @@ class BridgeCore:
             self._backoff = min(2.0 * self._backoff, self.params.reconnect.max_backoff)
             self._next_attempt = now + self._backoff
             self.last_error = f'reconnect attempt {self._attempts} failed: {exc}'
-            log.warning('%s; next in %g s', self.last_error, self._backoff)
+            self.log.warning('%s; next in %g s', self.last_error, self._backoff)
             return
         self._attach(bus)
         self.counters['reconnect'] += 1
@@ -722,25 +734,27 @@ class BridgeCore:
             try:
                 notifier.stop(timeout=1.0)
             except Exception:  # noqa: BLE001 - closing must go on
-                log.exception('error stopping the CAN notifier')
+                self.log.exception('error stopping the CAN notifier')
         if bus is not None:
             try:
                 bus.shutdown()
             except Exception:  # noqa: BLE001 - closing must go on
-                log.exception('error shutting the CAN bus down')
+                self.log.exception('error shutting the CAN bus down')
 
     def _set_state(self, new: BridgeState, reason: str) -> None:
         old = self._state
         if new is old:
             return
         self._state = new
-        log.info('can_bridge %s -> %s: %s', old.value, new.value, reason)
+        level = (logging.ERROR if new in (BridgeState.ERROR, BridgeState.RECONNECTING)
+                 else logging.INFO)
+        self.log.log(level, 'CAN bridge %s -> %s: %s', old.value, new.value, reason)
         if self.on_state_change is not None:
             try:
                 self.on_state_change(old, new, reason)
             except Exception:  # noqa: BLE001 - a hook must not break the bridge
                 self.counters['callback_error'] += 1
-                log.exception('on_state_change hook failed')
+                self.log.exception('on_state_change hook failed')
 
     def _on_rx_error(self, exc: Exception, generation: int) -> None:
         if generation != self._generation or self._stopping:
@@ -759,7 +773,7 @@ class BridgeCore:
                 self.tick()
             except Exception:  # noqa: BLE001 - keep commanding neutral rather than die
                 self.counters['internal_error'] += 1
-                log.exception('error in the bridge tick')
+                self.log.exception('error in the bridge tick')
             deadline += period
             delay = deadline - time.monotonic()
             if delay < -period:
@@ -781,7 +795,7 @@ class BridgeCore:
             self._handle_frame(msg, self.clock() if now is None else now)
         except Exception:  # noqa: BLE001 - a bad frame must never crash the receiver
             self.counters['internal_error'] += 1
-            log.exception('error handling frame %s', msg)
+            self.log.exception('error handling frame %s', msg)
 
     def _handle_frame(self, msg: can.Message, now: float) -> None:
         self._log_frame(msg, rx=True)
@@ -803,7 +817,7 @@ class BridgeCore:
             if not res.ok:
                 self.counters[res.status.value] += 1
                 if res.status is not FrameStatus.UNKNOWN_ID:
-                    log.debug('dropped frame 0x%X: %s', msg.arbitration_id, res.detail)
+                    self.log.debug('dropped frame 0x%X: %s', msg.arbitration_id, res.detail)
                 return
             self.counters['frames_ok'] += 1
             self.counters['frames_lost'] += res.lost
@@ -857,7 +871,7 @@ class BridgeCore:
             hook(*args)
         except Exception:  # noqa: BLE001 - a hook must not break the receiver
             self.counters['callback_error'] += 1
-            log.exception('bridge hook failed')
+            self.log.exception('bridge hook failed')
 
     # -- raw log ------------------------------------------------------------------------------
 
@@ -891,7 +905,7 @@ class BridgeCore:
         except Exception as exc:  # noqa: BLE001 - logging must not stop the bridge
             self.counters['log_error'] += 1
             if self.counters['log_error'] == 1:
-                log.warning('raw log: cannot write frame %s: %s', msg, exc)
+                self.log.warning('raw log: cannot write frame %s: %s', msg, exc)
 
     def _close_writer(self) -> None:
         writer, self._writer = self._writer, None
@@ -900,7 +914,7 @@ class BridgeCore:
                 with self._log_lock:
                     writer.stop()
             except Exception:  # noqa: BLE001 - closing must go on
-                log.exception('error closing the raw log')
+                self.log.exception('error closing the raw log')
 
     # -- diagnostics --------------------------------------------------------------------------
 

@@ -37,7 +37,10 @@ Transitions
       /diagnostics keeps reporting (the rig's own command timeout holds the valves neutral).
     * ``cleanup``: neutral, close the bus, destroy every publisher, subscription and timer
       (back to unconfigured; ``configure`` reads the parameters again).
-    * ``shutdown`` (from any primary state) and process exit: neutral, then close.
+    * ``shutdown`` (from any primary state) and process exit: neutral, then close. On
+      SIGINT or SIGTERM, ``main()`` (the shared :func:`hydroservo_ros.nodes.common.run`)
+      stops spinning, takes the ``shutdown`` transition while the ROS context is still
+      valid, and exits with code 0.
     * ``on_error`` (a transition callback raised): neutral, close, back to unconfigured.
 
 Parameters
@@ -58,11 +61,17 @@ Threads and timing
     ``collections.deque`` (append and popleft are atomic in CPython), and the node's tick
     timer, on the executor thread, drains it and publishes. So rclpy is only ever called
     from the executor thread, no sample is lost or reordered, and a sample waits at most one
-    command period (2 ms at 500 Hz) before it is published. Its header stamp is its receive
+    command period (2 ms at 500 Hz) before it is published (log lines may come from either
+    thread: rclpy's logging is thread-safe). Its header stamp is its receive
     instant, carried from the bridge's steady clock onto the node's ROS clock. The bridge
     clock is a steady clock (``ClockType.STEADY_TIME``): the watchdog and ages do not jump
     with the wall clock. Valve commands are sent by the same timer, the latest value per
     axis once per period; one older than ``command_timeout`` (or none) is sent as neutral.
+
+Logging
+    The core's reports (watchdog timeouts, invalid commands, bus failures, reconnects, state
+    changes) go to the node's logger, hence to the console and /rosout: the core gets a
+    ``logging.Logger`` that forwards to it (:func:`hydroservo_ros.nodes.common.ros_python_logger`).
 
 Topics: see :mod:`hydroservo_ros.topics` (SI units: m, Pa absolute, N).
 """
@@ -76,19 +85,17 @@ import sys
 from typing import Any, Callable, Sequence
 
 from hydroservo_ros import messages, topics
-from hydroservo_ros.can.bridge import (BridgeCore, BridgeError, BridgeParams, BridgeState,
+from hydroservo_ros.can.bridge import (BridgeCore, BridgeError, BridgeParams,
                                        resolve_config_file)
 from hydroservo_ros.can.codec import FrameCodec, load_database
 from hydroservo_ros.model.measurement import AXES, AxisMeasurement
 from hydroservo_ros.nodes.common import (COMMAND_QOS, config_text, DIAGNOSTICS_QOS,
                                          fill_sensor_message, LATCHED_QOS, now_ns, NS_PER_S,
-                                         ParameterGroups, sensor_outputs, SENSOR_QOS)
+                                         ParameterGroups, ros_python_logger, run,
+                                         sensor_outputs, SENSOR_QOS)
 from hydroservo_ros.params import flatten, ParameterError
-import rclpy
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
-from rclpy.logging import get_logger
 
 NODE_NAME = 'can_bridge'
 #: Period of the /diagnostics status [s] (diagnostic_msgs convention).
@@ -177,6 +184,7 @@ class CanBridgeNode(LifecycleNode):
         self._threaded_rx = threaded_rx
         self._base_dir = base_dir
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._core_log = ros_python_logger(self, 'hydroservo_ros.can.bridge')
         self.core: BridgeCore | None = None
         self._active = False
         self._lifecycle = 'unconfigured'
@@ -188,9 +196,14 @@ class CanBridgeNode(LifecycleNode):
         self._entities: list[tuple[Callable[[Any], Any], Any]] = []
         self._diag_pub: Any = None
         self._types: Any = None
-        self.param_groups = ParameterGroups(self, [BridgeParams], on_change=self._on_change)
-        self.params: BridgeParams = self.param_groups.objects[0]
-        self.dbc_path = check_bridge_params(self.params, base_dir)
+        try:
+            self.param_groups = ParameterGroups(self, [BridgeParams],
+                                                on_change=self._on_change)
+            self.params: BridgeParams = self.param_groups.objects[0]
+            self.dbc_path = check_bridge_params(self.params, base_dir)
+        except BaseException:
+            self.destroy_node()     # now, not when Python collects it (see destroy_node)
+            raise
         self.get_logger().info(
             f'{self.params.interface}:{self.params.channel}, DBC {self.dbc_path}, commands at '
             f'{self.params.command_rate_hz:g} Hz: unconfigured (configure opens the bus)')
@@ -218,7 +231,7 @@ class CanBridgeNode(LifecycleNode):
         params = self.params
         core = BridgeCore(params, base_dir=self._base_dir, clock=self.bridge_time,
                           threaded_rx=self._threaded_rx, on_measurement=self._on_measurement,
-                          on_state_change=self._on_bridge_state)
+                          logger=self._core_log)
         try:
             core.configure()
         except (ParameterError, BridgeError) as exc:
@@ -297,6 +310,21 @@ class CanBridgeNode(LifecycleNode):
         if core is not None:
             core.stop()
 
+    def destroy_node(self) -> None:
+        """Send neutral and close the bus (if still open), then destroy the node.
+
+        rclpy 7.1's LifecycleNode leaves its state machine alive, and the state machine holds
+        the rcl node: the node (and its /rosout entry, keyed by the node name) would only go
+        away when Python collects the object. Destroying the state machine too lets the
+        next node of the same name in this process log to /rosout (in-process tests,
+        lockstep runs).
+        """
+        try:
+            self.stop_bridge()
+        finally:
+            super().destroy_node()
+            self._state_machine.destroy_when_not_in_use()
+
     def _close(self, reason: str, final: bool) -> None:
         self._active = False
         core, self.core = self.core, None
@@ -370,13 +398,6 @@ class CanBridgeNode(LifecycleNode):
             self._counts['samples_dropped'] += 1
         queue.append((axis, measurement))
 
-    def _on_bridge_state(self, old: BridgeState, new: BridgeState, reason: str) -> None:
-        text = f'CAN bridge {old.value} -> {new.value}: {reason}'
-        if new in (BridgeState.ERROR, BridgeState.RECONNECTING):
-            self.get_logger().error(text)
-        else:
-            self.get_logger().info(text)
-
     # -- the tick -------------------------------------------------------------------------------
     def _on_tick(self) -> None:
         core = self.core
@@ -431,30 +452,14 @@ class CanBridgeNode(LifecycleNode):
 def main(args: list[str] | None = None) -> int:
     """Run the can_bridge lifecycle node until SIGINT/SIGTERM; neutral and close on exit.
 
+    The shared shutdown path of the bench nodes (:func:`hydroservo_ros.nodes.common.run`):
+    the signal stops the executor, the ``shutdown`` transition sends the neutral frames and
+    closes the bus while the context is valid, then rclpy shuts down.
+
     Returns:
         0 after a normal stop, 1 if the parameters are invalid.
     """
-    rclpy.init(args=args)
-    node: CanBridgeNode | None = None
-    code = 0
-    try:
-        node = CanBridgeNode(base_dir=params_file_dir(args))
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ParameterError as exc:
-        get_logger(NODE_NAME).fatal(f'invalid parameters: {exc}')
-        code = 1
-    finally:
-        if node is not None:
-            # CAN first: the neutral frames need the bus, not the ROS context.
-            try:
-                node.stop_bridge()
-            except Exception as exc:  # noqa: B902 - report, then still shut down
-                node.get_logger().error(f'could not send neutral / close the bus: {exc!r}')
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return run(lambda: CanBridgeNode(base_dir=params_file_dir(args)), NODE_NAME, args)
 
 
 if __name__ == '__main__':

@@ -41,11 +41,20 @@ Shutdown
     final messages while the context is still valid, and only then are the node destroyed
     and ``rclpy.try_shutdown()`` called. ``KeyboardInterrupt`` and
     ``ExternalShutdownException`` are caught as in the Jazzy examples, so a node stopped
-    by ``ros2 launch`` exits with code 0.
+    by ``ros2 launch`` exits with code 0. A lifecycle node (``rclpy.lifecycle.LifecycleNode``,
+    the can_bridge) gets the same path; its final work is its ``shutdown`` transition, taken
+    from whatever primary state it is in (its ``on_shutdown(state)`` callback sends the
+    neutral commands), unless it is finalized already.
+
+Logging
+    :class:`RosLogHandler` forwards Python ``logging`` records to a node's ROS logger, so a
+    core that reports through ``logging`` (the CAN bridge core) stays free of rclpy while its
+    warnings reach /rosout (:func:`ros_python_logger`).
 """
 
 from __future__ import annotations
 
+import logging
 import math
 import signal
 import threading
@@ -59,6 +68,7 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
 import rclpy
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.lifecycle import LifecycleNode
 from rclpy.logging import get_logger
 from rclpy.node import Node
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, qos_profile_sensor_data, QoSProfile,
@@ -386,6 +396,58 @@ def fill_sensor_message(msg: Any, kind: str, m: Any, stamp_ns: int) -> None:
         msg.fluid_pressure = m.pressure_pump
 
 
+# -- logging ---------------------------------------------------------------------------------
+class RosLogHandler(logging.Handler):
+    """``logging`` handler that writes each record to a ROS logger (console and /rosout).
+
+    rclpy's logging is thread-safe (one mutex around rcutils' output handler), so records may
+    come from any thread, e.g. python-can's Notifier thread. The ROS logger's own severity
+    threshold (``--log-level``) filters them.
+
+    Args:
+        ros_logger: The node's logger (``node.get_logger()``).
+    """
+
+    def __init__(self, ros_logger: Any) -> None:
+        super().__init__(logging.DEBUG)
+        self._ros = ros_logger
+
+    def emit(self, record: logging.LogRecord) -> None:
+        """Log ``record`` (its traceback included) at the matching ROS severity."""
+        # One call site per severity: rclpy keys its logging context by the calling line and
+        # refuses a second severity from the same line.
+        try:
+            text = self.format(record)
+            if record.levelno >= logging.CRITICAL:
+                self._ros.fatal(text)
+            elif record.levelno >= logging.ERROR:
+                self._ros.error(text)
+            elif record.levelno >= logging.WARNING:
+                self._ros.warning(text)
+            elif record.levelno >= logging.INFO:
+                self._ros.info(text)
+            else:
+                self._ros.debug(text)
+        except Exception:  # noqa: BLE001 - logging must never raise (logging's own rule)
+            self.handleError(record)
+
+
+def ros_python_logger(node: Node, name: str) -> logging.Logger:
+    """Return a ``logging.Logger`` whose records go to ``node``'s ROS logger only.
+
+    The logger is not registered in ``logging``'s tree (it does not propagate to the root
+    logger), so nothing is printed twice and no other handler sees the records.
+
+    Args:
+        node: The node whose logger (console, /rosout) receives the records.
+        name: Name of the Python logger (e.g. the core's module name).
+    """
+    logger = logging.Logger(name, logging.DEBUG)
+    logger.propagate = False
+    logger.addHandler(RosLogHandler(node.get_logger()))
+    return logger
+
+
 # -- the node base and main() ------------------------------------------------------------------
 class BenchNode(Node):
     """Base of the bench nodes: a shutdown hook and throttled warnings."""
@@ -439,6 +501,31 @@ class _StopFlag:
         self.event.set()
 
 
+#: Primary states from which rcl_lifecycle has a shutdown transition.
+_SHUTDOWN_FROM = ('unconfigured', 'inactive', 'active')
+
+
+def lifecycle_state(node: LifecycleNode) -> str:
+    """Return the label of a lifecycle node's current state ('inactive', 'finalized'...).
+
+    rclpy 7.1 offers no public getter (its get_state service reads the same field).
+    """
+    return node._state_machine.current_state[1]
+
+
+def final_work(node: Node) -> None:
+    """Do a node's last work while the context is still valid (see Shutdown above).
+
+    A :class:`BenchNode` runs :meth:`BenchNode.on_shutdown`; a lifecycle node takes its
+    ``shutdown`` transition unless it is finalized already.
+    """
+    if isinstance(node, LifecycleNode):
+        if lifecycle_state(node) in _SHUTDOWN_FROM:
+            node.trigger_shutdown()
+    else:
+        node.on_shutdown()
+
+
 def spin_until_stopped(node: Node, stop: threading.Event) -> None:
     """Spin ``node`` until ``stop`` is set or the context is shut down."""
     executor = SingleThreadedExecutor(context=node.context)
@@ -455,7 +542,9 @@ def run(factory: Callable[[], BenchNode], name: str, args: list[str] | None = No
     """Run a node as its ``main()``: init, spin until SIGINT/SIGTERM, final messages, shutdown.
 
     Args:
-        factory: Builds the node (after ``rclpy.init``).
+        factory: Builds the node (after ``rclpy.init``): a :class:`BenchNode`, or a
+            ``LifecycleNode`` (its final work is its shutdown transition, see
+            :func:`final_work`).
         name: Node name, for the error message when the node cannot start.
         args: Command-line arguments (``--ros-args ...``); None for ``sys.argv``.
 
@@ -465,7 +554,7 @@ def run(factory: Callable[[], BenchNode], name: str, args: list[str] | None = No
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     stop = _StopFlag()
     stop.install()
-    node: BenchNode | None = None
+    node: Node | None = None
     code = 0
     try:
         node = factory()
@@ -479,7 +568,7 @@ def run(factory: Callable[[], BenchNode], name: str, args: list[str] | None = No
         stop.stopping = True
         if node is not None:
             try:
-                node.on_shutdown()
+                final_work(node)
             except Exception as exc:  # noqa: BLE001 - report, then still shut down
                 node.get_logger().error(f'shutdown work failed: {exc!r}')
             node.destroy_node()
