@@ -24,6 +24,9 @@ missing. Every wait is bounded.
 udp_multicast loops every datagram back to its sender too (python-can cannot switch
 ``receive_own_messages`` off for it): the rig counts its own sensor frames as ``ignored`` and
 the bridge its own command frames as ``foreign_command_frame``, so those two are not checked.
+
+The rig process starts with SIGINT ignored, as a background job of a non-interactive shell
+does; it must still stop on SIGINT (its own handler) with its summary and exit code 0.
 """
 
 import json
@@ -102,6 +105,10 @@ def netns():
         _run('ip', 'netns', 'del', name)
 
 
+def _background_job():
+    signal.signal(signal.SIGINT, signal.SIG_IGN)     # what `cmd &` in `sh -c` does
+
+
 def _in_netns(name, *args):
     return ['ip', 'netns', 'exec', name, sys.executable, *args]
 
@@ -111,7 +118,8 @@ def test_rig_emulator_and_bridge_in_two_processes_over_udp_multicast(netns):
     rig = subprocess.Popen(
         _in_netns(netns, '-m', 'hydroservo_ros', 'rig-emulator', '--interface',
                   'udp_multicast', '--channel', GROUP, '--duration', '40'),
-        cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        preexec_fn=_background_job)
     try:
         bridge = subprocess.run(_in_netns(netns, '-c', BRIDGE_SCRIPT, GROUP), cwd=ROOT,
                                 env=env, capture_output=True, text=True, timeout=60)
@@ -133,7 +141,7 @@ def test_rig_emulator_and_bridge_in_two_processes_over_udp_multicast(netns):
                 'count.tx_error'):
         assert counts[key] == 0, (key, counts)
     assert rig.returncode == 0, rig_err
-    assert 'rig-emulator stopped' in rig_out, rig_out
+    assert 'rig-emulator stopped by SIGINT' in rig_out, rig_out
     rig_counts = dict(item.split('=') for item in
                       rig_out.strip().splitlines()[-1].split('; ')[1].split(', '))
     assert int(rig_counts['accepted']) > 400, rig_counts      # 2 axes at 500 Hz, > 0.4 s

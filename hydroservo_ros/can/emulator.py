@@ -45,6 +45,11 @@ virtual SocketCAN interface, which other processes (the can_bridge node, candump
 
 (vcan has no bitrate; ``--bitrate`` only matters for adapters that take one.)
 
+The command stops after ``--duration`` or on SIGINT or SIGTERM, with handlers of its own: a
+job started in the background by a non-interactive shell inherits SIGINT ignored, so
+Python's KeyboardInterrupt cannot be relied on. Either way it prints its summary (counters),
+shuts the bus down and exits with code 0.
+
 Units: s, Hz; measurements SI (m, Pa absolute, N).
 """
 
@@ -57,6 +62,7 @@ from dataclasses import dataclass
 import logging
 import math
 from pathlib import Path
+import signal
 import sys
 import threading
 import time
@@ -310,11 +316,11 @@ class RigEmulator:
 
     def _sensor_values(self, name: str, meas: dict[str, AxisMeasurement]) -> dict[str, float]:
         values = {}
-        for signal, axis, quantity in self._sensors[name]:
+        for signal_name, axis, quantity in self._sensors[name]:
             m = meas[axis if axis is not None else AXES[0]]
             value = float(getattr(m, quantity))
             if math.isfinite(value):
-                values[signal] = value
+                values[signal_name] = value
             else:
                 self.counters['non_finite_sensor'] += 1
         return values
@@ -359,6 +365,10 @@ class RigEmulator:
             elif delay > 0.0:
                 self._stop_event.wait(delay)
 
+    def request_stop(self) -> None:
+        """Ask :meth:`run` to return after the current step (safe in a signal handler)."""
+        self._stop_event.set()
+
     def start(self) -> None:
         """Run :meth:`run` in a daemon thread."""
         if self._thread is None:
@@ -389,6 +399,39 @@ class RigEmulator:
 # Command line
 # --------------------------------------------------------------------------------------------
 
+class _StopOnSignal:
+    """SIGINT/SIGTERM handlers of the command: ask the emulator loop to stop.
+
+    Installed before the (slow) set-up, so a signal that arrives during it is not lost.
+    """
+
+    def __init__(self) -> None:
+        self.signum: int | None = None
+        self._emulator: RigEmulator | None = None
+        self._previous: dict[int, object] = {}
+
+    def install(self) -> None:
+        if threading.current_thread() is not threading.main_thread():
+            return                       # signal.signal works in the main thread only
+        for signum in (signal.SIGINT, signal.SIGTERM):
+            self._previous[signum] = signal.signal(signum, self._handle)
+
+    def attach(self, emulator: RigEmulator) -> None:
+        self._emulator = emulator
+        if self.signum is not None:
+            emulator.request_stop()
+
+    def restore(self) -> None:
+        for signum, handler in self._previous.items():
+            signal.signal(signum, handler)
+        self._previous.clear()
+
+    def _handle(self, signum: int, frame: object) -> None:
+        self.signum = signum
+        if self._emulator is not None:
+            self._emulator.request_stop()
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the ``rig-emulator`` options to ``parser``."""
     parser.add_argument('--interface', help='python-can interface (default: from --config); '
@@ -400,11 +443,25 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         'rig_emulator sections (default: config/can_bridge.yaml)')
     parser.add_argument('--bench', help='bench parameter file (default: config/bench.yaml)')
     parser.add_argument('--duration', type=float, help='seconds to run (default: until '
-                        'Ctrl-C)')
+                        'SIGINT (Ctrl-C) or SIGTERM)')
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run the emulator as configured by ``args``; returns the process exit code."""
+    """Run the emulator as configured by ``args``; returns the process exit code.
+
+    Returns:
+        0 after ``--duration`` or SIGINT/SIGTERM (summary printed, bus shut down), 1 if the
+        bus cannot be opened, 2 for invalid parameters.
+    """
+    stop = _StopOnSignal()
+    stop.install()
+    try:
+        return _run(args, stop)
+    finally:
+        stop.restore()
+
+
+def _run(args: argparse.Namespace, stop: _StopOnSignal) -> int:
     from hydroservo_ros.model.parameters import load_bench
     from hydroservo_ros.model.plant import BenchPlant
 
@@ -437,16 +494,19 @@ def run(args: argparse.Namespace) -> int:
         bus.shutdown()
         print(f'rig-emulator: {exc}', file=sys.stderr)
         return 2
+    stop.attach(emulator)
     print(f'rig-emulator on {bridge.interface}:{bridge.channel} '
           f'(command timeout {params.command_timeout:g} s)', flush=True)
     try:
         emulator.run(args.duration)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt:        # SIGINT before the handlers were installed
         pass
     finally:
         emulator.close()
+    how = f' by {signal.Signals(stop.signum).name}' if stop.signum is not None else ''
     counts = ', '.join(f'{k}={v}' for k, v in sorted(emulator.counters.items()))
-    print(f'rig-emulator stopped at t = {emulator.time:.3f} s; {counts or "no frames"}')
+    print(f'rig-emulator stopped{how} at t = {emulator.time:.3f} s, bus shut down; '
+          f'{counts or "no frames"}', flush=True)
     return 0
 
 
