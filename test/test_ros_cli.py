@@ -1,0 +1,524 @@
+# Copyright 2026 hydroservo_ros contributors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""The ROS 2 command line against the installed package, on real ROS 2 Jazzy.
+
+What a user types, checked on what the user sees: ``ros2 pkg executables``, ``ros2 run`` of
+every node with its shipped parameter file(s), ``ros2 node list``, ``ros2 param
+dump/get/set``, ``ros2 lifecycle`` on can_bridge, ``ros2 topic list/info/hz``, and Ctrl-C
+(SIGINT to the process group, as a terminal sends it: ``ros2 run`` does not forward signals).
+
+The six nodes are started once for the module (fixture ``bench``) as real processes in the
+test session's private DDS domain (shared memory only, see conftest.py). The tests run in
+file order, in three phases:
+
+1. all six nodes run: node list, parameter dumps, topic names, types, endpoints and QoS
+   (can_bridge is unconfigured, so it has no topic endpoints yet);
+2. plant_sim and the recorder are stopped (fixture ``quiet_bench``: without the 1 kHz sensor
+   stream the controllers idle, which keeps each CLI call fast on 2 cores):
+   ``ros2 param set`` and the can_bridge lifecycle;
+3. the rate of a fresh plant_sim with only the idle can_bridge left, then SIGINT exit codes.
+
+Independent CLI calls run concurrently (each is a Python process that spends most of its
+time starting and discovering). Skipped only where ros2cli is absent (fixture ``ros2_cli``).
+"""
+
+from __future__ import annotations
+
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+import re
+import subprocess
+import time
+from typing import Any, Callable
+
+from hydroservo_ros import topics
+from hydroservo_ros.model.measurement import AXES
+from hydroservo_ros.params import flatten_mapping, iter_specs, read_ros_params
+import pytest
+from ros_harness import NodeProcess, run_ros2
+import yaml
+
+pytest.importorskip('rclpy')
+
+PACKAGE = 'hydroservo_ros'
+NODES = ('plant_sim', 'reference', 'linear_controller', 'smc_controller', 'recorder',
+         'can_bridge')
+#: Nodes that run a 1 kHz loop besides plant_sim (stopped before the rate is measured).
+LOADS = ('reference', 'linear_controller', 'smc_controller', 'recorder')
+#: Topics of the graph that are not in the bench's table.
+BUILTIN_TOPICS = {'/parameter_events', '/rosout', '/can_bridge/transition_event'}
+#: Parameters every rclpy 7.1 node declares itself.
+RCLPY_PARAMETERS = {'use_sim_time', 'start_type_description_service'}
+#: Generous: six Python processes import numpy/scipy/numba and discover each other on 2 cores
+#: shared with other work; a CLI call there can take 20 s (measured under a load of 15).
+START_TIMEOUT = 120.0
+CLI_TIMEOUT = 90.0
+
+
+def node_classes(node: str) -> tuple[type, ...]:
+    """Return the parameter dataclasses ``node`` declares (as tools/ros_param_table.py)."""
+    from hydroservo_ros.can.bridge import BridgeParams
+    from hydroservo_ros.control.linear import LinearParams
+    from hydroservo_ros.control.smc import SmcParams
+    from hydroservo_ros.model.parameters import BenchParams
+    from hydroservo_ros.nodes import options
+    return {
+        'plant_sim': (options.PlantSimOptions, BenchParams),
+        'reference': (options.ReferenceNodeParams,),
+        'linear_controller': (options.ControllerNodeOptions, LinearParams),
+        'smc_controller': (options.ControllerNodeOptions, SmcParams),
+        'recorder': (options.RecorderParams,),
+        'can_bridge': (BridgeParams,),
+    }[node]
+
+
+def ros2(*args: str, timeout: float = CLI_TIMEOUT) -> subprocess.CompletedProcess:
+    """Run ``ros2 ARGS``; a hung CLI call fails the test (TimeoutExpired)."""
+    return run_ros2(args, timeout=timeout)
+
+
+def poll(check: Callable[[], Any], timeout: float, interval: float = 0.5) -> Any:
+    """Call ``check()`` until it returns a true value or ``timeout`` passed; return the last."""
+    end = time.monotonic() + timeout
+    while True:
+        value = check()
+        if value or time.monotonic() >= end:
+            return value
+        time.sleep(interval)
+
+
+def concurrently(checks: dict[str, Callable[[], Any]]) -> dict[str, Any]:
+    """Run independent checks in threads; fail with every failed check's message."""
+    with ThreadPoolExecutor(max_workers=6) as pool:
+        futures = {name: pool.submit(check) for name, check in checks.items()}
+    failed = {name: f.exception() for name, f in futures.items() if f.exception() is not None}
+    for exc in failed.values():
+        if not isinstance(exc, AssertionError):
+            raise exc
+    assert not failed, '\n'.join(f'{name}: {exc}' for name, exc in failed.items())
+    return {name: f.result() for name, f in futures.items()}
+
+
+class Bench:
+    """The six nodes, each started with ``ros2 run`` and its shipped parameter file(s).
+
+    Args:
+        share: The installed share/hydroservo_ros directory.
+        tmp: A directory of the test (logs, the recorder's bag, the can_bridge overlay).
+    """
+
+    def __init__(self, share: Path, tmp: Path) -> None:
+        config = share / 'config'
+        # python-can's in-process 'virtual' bus instead of the rig's socketcan. A second file
+        # overrides the shipped one; -p interface:=virtual would not, the node's own section
+        # of a parameter file beats -p.
+        virtual = tmp / 'can_bridge_virtual.yaml'
+        virtual.write_text('can_bridge:\n  ros__parameters:\n    interface: virtual\n'
+                           '    channel: hydroservo_cli_test\n')
+        self.files: dict[str, list[Path]] = {
+            'plant_sim': [config / 'bench.yaml', config / 'plant_sim.yaml'],
+            'can_bridge': [config / 'can_bridge.yaml', virtual],
+        }
+        # recorder.yaml leaves output unset so that -p works (README)
+        self.overrides: dict[str, dict[str, Any]] = {'recorder': {'output': str(tmp / 'bag')}}
+        self.procs: dict[str, NodeProcess] = {}
+        self.exit_codes: dict[str, int] = {}
+        for node in NODES:
+            files = self.files.setdefault(node, [config / f'{node}.yaml'])
+            self.procs[node] = NodeProcess(
+                run_command(node, files, self.overrides.get(node, {})), log_dir=tmp / 'logs')
+
+    def expected_parameters(self, node: str) -> dict[str, Any]:
+        """Return every parameter the node must have: files, then -p, else the defaults."""
+        values = {name: default for cls in node_classes(node)
+                  for name, _, _, default in iter_specs(cls)}
+        for path in self.files[node]:
+            values.update(flatten_mapping(read_ros_params(path, node)))
+        values.update(self.overrides.get(node, {}))
+        return values
+
+    def check_running(self, *nodes: str) -> None:
+        """Fail with the node's output if one of ``nodes`` (default all) has exited."""
+        for node in nodes or NODES:
+            proc = self.procs[node]
+            assert proc.proc.poll() is None, \
+                f'{node} exited with {proc.proc.returncode}:\n{proc.output()[-3000:]}'
+
+    def stop(self, node: str) -> int:
+        """SIGINT the node's process group (once) and return its exit code."""
+        if node not in self.exit_codes:
+            self.exit_codes[node] = self.procs[node].stop(timeout=30.0)
+        return self.exit_codes[node]
+
+    def close(self) -> None:
+        """Kill whatever still runs."""
+        for proc in self.procs.values():
+            proc.close()
+
+
+def run_command(node: str, files: list[Path], overrides: dict[str, Any]) -> list[str]:
+    """Return ``ros2 run hydroservo_ros NODE --ros-args --params-file ... -p ...``."""
+    argv = ['ros2', 'run', PACKAGE, node, '--ros-args']
+    for path in files:
+        argv += ['--params-file', str(path)]
+    for name, value in overrides.items():
+        argv += ['-p', f'{name}:={value}']
+    return argv
+
+
+def listed_nodes() -> set[str]:
+    """Return the node names ``ros2 node list`` shows now."""
+    return set(ros2('node', 'list').stdout.split())
+
+
+@pytest.fixture(scope='module')
+def share(ros2_cli: str, ros_package: str) -> Path:
+    """Return the installed share directory of the package (found by ament, as ros2 does)."""
+    return Path(ros_package) / 'share' / PACKAGE
+
+
+@pytest.fixture(scope='module')
+def bench(share: Path, tmp_path_factory: pytest.TempPathFactory) -> Any:
+    """Start the six nodes with ``ros2 run`` and wait until ``ros2 node list`` shows them."""
+    started = Bench(share, tmp_path_factory.mktemp('ros_cli'))
+    try:
+        wanted = {f'/{node}' for node in NODES}
+
+        def all_listed() -> bool:
+            started.check_running()
+            return wanted <= listed_nodes()
+        assert poll(all_listed, START_TIMEOUT, interval=1.0), \
+            f'not in ros2 node list: {sorted(wanted - listed_nodes())}'
+        yield started
+    finally:
+        started.close()
+        ros2('daemon', 'stop')   # the daemon of this session's domain (conftest does it again)
+
+
+@pytest.fixture(scope='module')
+def quiet_bench(bench: Bench) -> Bench:
+    """Return the bench with plant_sim and the recorder stopped (phase 2, module docstring)."""
+    bench.stop('plant_sim')
+    bench.stop('recorder')
+    return bench
+
+
+# --- phase 1: the package and the running graph -------------------------------------------
+
+def test_pkg_executables_lists_the_six_nodes(ros2_cli: str, ros_package: str) -> None:
+    result = ros2('pkg', 'executables', PACKAGE)
+    assert result.returncode == 0, result.stderr
+    listed = [line.split() for line in result.stdout.splitlines() if line.strip()]
+    assert sorted(listed) == sorted([PACKAGE, node] for node in NODES)
+    full = ros2('pkg', 'executables', '--full-path', PACKAGE).stdout.split()
+    assert sorted(full) == sorted(str(Path(ros_package) / 'lib' / PACKAGE / node)
+                                  for node in NODES)
+
+
+def test_ros2_run_starts_every_node(bench: Bench) -> None:
+    # The fixture polled `ros2 node list` until every node appeared; they must still run.
+    bench.check_running()
+    assert {f'/{node}' for node in NODES} <= listed_nodes()
+
+
+def dumped_parameters(node: str) -> dict[str, Any]:
+    """Return ``ros2 param dump /node`` as dotted name -> value."""
+    result = ros2('param', 'dump', f'/{node}', '--timeout', '30')
+    assert result.returncode == 0 and result.stdout.strip(), (node, result.stderr)
+    data = yaml.safe_load(result.stdout)
+    return flatten_mapping(data[f'/{node}']['ros__parameters'])
+
+
+def test_param_dump_equals_the_parameter_files(bench: Bench) -> None:
+    dumps = concurrently({node: lambda node=node: dumped_parameters(node) for node in NODES})
+    from_files = 0
+    for node, dumped in dumps.items():
+        expected = bench.expected_parameters(node)
+        assert set(dumped) == set(expected) | RCLPY_PARAMETERS, \
+            (node, sorted(set(dumped) ^ (set(expected) | RCLPY_PARAMETERS)))
+        # equal values and types: a YAML 1.0 must not arrive as an integer or a string
+        wrong = {key: (dumped[key], value) for key, value in expected.items()
+                 if dumped[key] != value or type(dumped[key]) is not type(value)}
+        assert not wrong, (node, wrong)
+        keys = sum(len(flatten_mapping(read_ros_params(path, node)))
+                   for path in bench.files[node] if path.parent.name == 'config')
+        from_files += keys
+        print(f'{node}: {len(dumped)} parameters dumped, {keys} set by the shipped files')
+    print(f'{from_files} keys of the shipped parameter files checked')
+
+
+def test_topic_list_shows_the_table_types(bench: Bench) -> None:
+    table = topics.all_topics(AXES)
+
+    def listed() -> dict[str, str]:
+        result = ros2('topic', 'list', '-t')
+        return dict(re.findall(r'^(\S+) \[(\S+)\]$', result.stdout, re.MULTILINE))
+    seen = poll(lambda: (lambda got: got if set(table) <= set(got) else None)(listed()), 30.0)
+    assert seen, f'missing from ros2 topic list: {sorted(set(table) - set(listed()))}'
+    assert {topic: seen[topic] for topic in table} == table
+    assert set(seen) - set(table) <= BUILTIN_TOPICS, sorted(set(seen) - set(table))
+
+
+def expected_endpoints() -> dict[str, dict[str, set[str]]]:
+    """Return topic -> {endpoint type: node names} of the README's node table.
+
+    The controllers and reference serve their default axis (compression); the recorder
+    subscribes to every topic of the table for both axes; can_bridge is unconfigured and has
+    no endpoint.
+    """
+    controllers = {'linear_controller', 'smc_controller'}
+    out: dict[str, dict[str, set[str]]] = {}
+    for topic in topics.sensor_topics(AXES):
+        subs = {'recorder'}
+        if topic.startswith('/compression/') or topic == topics.PUMP_PRESSURE:
+            subs |= controllers
+        if topic == topics.position('compression'):
+            subs.add('reference')
+        out[topic] = {'PUBLISHER': {'plant_sim'}, 'SUBSCRIPTION': subs}
+    out[topics.reference('compression')] = {
+        'PUBLISHER': {'reference'}, 'SUBSCRIPTION': controllers | {'recorder'}}
+    out[topics.valve_cmd('compression')] = {
+        'PUBLISHER': controllers, 'SUBSCRIPTION': {'plant_sim', 'recorder'}}
+    out[topics.valve_cmd('traction')] = {
+        'PUBLISHER': set(), 'SUBSCRIPTION': {'plant_sim', 'recorder'}}
+    return out
+
+
+def parse_topic_info(text: str) -> tuple[str, list[dict[str, str]]]:
+    """Return the type and the endpoints (dicts of "Key: value" lines) of topic info -v."""
+    head, *blocks = re.split(r'\n(?=Node name: )', text)
+    match = re.search(r'^Type: (\S+)', head, re.MULTILINE)
+    endpoints = [dict(re.findall(r'^\s*([^:\n]+): (.*)$', block, re.MULTILINE))
+                 for block in blocks]
+    return (match.group(1) if match else ''), endpoints
+
+
+def topic_endpoints(topic: str, want: dict[str, set[str]]) -> tuple[bool, str]:
+    """Run ``ros2 topic info -v``; return (the endpoints are ``want``, the output)."""
+    result = ros2('topic', 'info', '-v', topic)
+    _, endpoints = parse_topic_info(result.stdout)
+    seen = {kind: {e.get('Node name') for e in endpoints if e.get('Endpoint type') == kind}
+            for kind in want}
+    return seen == want, result.stdout + result.stderr
+
+
+def check_topic_qos(topic: str, text: str) -> None:
+    """Check the type and QoS of every endpoint of ``ros2 topic info -v`` (README).
+
+    Sensor topics: best effort, volatile on both ends; commands and references: reliable,
+    volatile. DDS discovery does not carry the history depth (shown as UNKNOWN); the
+    in-process node tests check the depth on the endpoints themselves.
+    """
+    msg_type, endpoints = parse_topic_info(text)
+    assert msg_type == topics.all_topics(AXES)[topic], (topic, text)
+    sensor = topic in topics.sensor_topics(AXES)
+    for endpoint in endpoints:
+        where = (topic, endpoint['Node name'], endpoint['Endpoint type'])
+        assert endpoint['Topic type'] == msg_type, where
+        assert endpoint['Reliability'] == ('BEST_EFFORT' if sensor else 'RELIABLE'), where
+        assert endpoint['Durability'] == 'VOLATILE', where
+
+
+def test_topic_info_shows_endpoints_types_and_qos(bench: Bench) -> None:
+    bench.check_running()
+    want = expected_endpoints()
+
+    def check(topic: str) -> None:
+        # endpoints are discovered one by one: poll until the README's set is there
+        ok, text = poll(lambda: (lambda r: r if r[0] else None)(
+            topic_endpoints(topic, want[topic])), 30.0) or topic_endpoints(topic, want[topic])
+        assert ok, f'want {want[topic]}, ros2 topic info -v says:\n{text}'
+        check_topic_qos(topic, text)
+    concurrently({topic: lambda topic=topic: check(topic) for topic in want})
+
+
+# --- phase 2: plant_sim stopped; parameters and lifecycle --------------------------------------
+
+def param_get(node: str, name: str) -> str:
+    """Return the value text of ``ros2 param get`` ("Double value is: 4.5" -> "4.5")."""
+    result = ros2('param', 'get', f'/{node}', name)
+    assert result.returncode == 0, result.stderr
+    match = re.fullmatch(r'\w+ value is: (.*)', result.stdout.strip())
+    assert match, (result.stdout, result.stderr)
+    return match.group(1)
+
+
+def param_set(node: str, name: str, value: str) -> tuple[str, str]:
+    """Run ``ros2 param set``; return (stdout, stderr). It exits 0 even when refused."""
+    result = ros2('param', 'set', f'/{node}', name, value)
+    assert result.returncode == 0, result.stderr
+    return result.stdout.strip(), result.stderr.strip()
+
+
+def refused(out: str, err: str) -> bool:
+    """Return whether ``ros2 param set`` reported a refusal (and nothing on stdout)."""
+    return out == '' and err.startswith('Setting parameter failed: ')
+
+
+def spec(cls: type, name: str) -> Any:
+    """Return the ParamSpec of dotted parameter ``name`` of dataclass ``cls``."""
+    return next(found for dotted, _, found, _ in iter_specs(cls) if dotted == name)
+
+
+def test_param_set_from_the_cli(quiet_bench: Bench) -> None:
+    from hydroservo_ros.control.smc import SmcParams
+    smc = quiet_bench.expected_parameters('smc_controller')
+    linear = quiet_bench.expected_parameters('linear_controller')
+
+    def good_value() -> None:
+        assert smc['kp'] != 5.5
+        out, err = param_set('smc_controller', 'kp', '5.5')
+        assert out == 'Set parameter successful', (out, err)
+        assert param_get('smc_controller', 'kp') == '5.5'
+
+    def out_of_range() -> None:
+        ks = spec(SmcParams, 'ks')
+        out, err = param_set('smc_controller', 'ks', '-1.0')
+        assert refused(out, err) and 'ks' in err, (out, err)
+        # rclpy's range check: "Parameter ks out of range Min: 0.0, Max: ..., value: -1.0"
+        match = re.search(r'Min: (\S+), Max: (\S+), value', err)
+        assert match, err
+        assert (float(match.group(1)), float(match.group(2))) == (ks.low, ks.high), err
+        assert float(param_get('smc_controller', 'ks')) == smc['ks']
+
+    def integer_for_double() -> None:
+        out, err = param_set('linear_controller', 'kp', '5')
+        assert refused(out, err) and 'Wrong parameter type' in err, (out, err)
+        assert float(param_get('linear_controller', 'kp')) == linear['kp']
+        out, err = param_set('linear_controller', 'kp', '5.0')
+        assert out == 'Set parameter successful', (out, err)
+        assert param_get('linear_controller', 'kp') == '5.0'
+
+    def cross_field() -> None:
+        out, err = param_set('smc_controller', 'area_rod', repr(smc['area_bottom'] * 1.5))
+        assert refused(out, err), (out, err)
+        assert 'area_rod' in err and 'area_bottom' in err, err
+        assert float(param_get('smc_controller', 'area_rod')) == smc['area_rod']
+
+    def read_only() -> None:
+        out, err = param_set('smc_controller', 'axis', 'traction')
+        assert refused(out, err) and 'axis' in err, (out, err)
+        assert param_get('smc_controller', 'axis') == 'compression'
+
+    def choices() -> None:
+        out, err = param_set('reference', 'profile.kind', 'square')
+        assert refused(out, err) and 'profile.kind' in err, (out, err)
+        out, err = param_set('reference', 'profile.kind', 'step')
+        assert out == 'Set parameter successful', (out, err)
+        assert param_get('reference', 'profile.kind') == 'step'
+
+    concurrently({f.__name__: f for f in (good_value, out_of_range, integer_for_double,
+                                          cross_field, read_only, choices)})
+    quiet_bench.check_running('smc_controller', 'linear_controller', 'reference')
+
+
+def lifecycle_state() -> str:
+    """Return the state ``ros2 lifecycle get /can_bridge`` prints ("inactive [2]": inactive)."""
+    result = ros2('lifecycle', 'get', '/can_bridge')
+    assert result.returncode == 0 and result.stdout.strip(), (result.stdout, result.stderr)
+    return result.stdout.split()[0]
+
+
+def lifecycle_set(transition: str) -> None:
+    """Run ``ros2 lifecycle set /can_bridge TRANSITION`` and check it reports success."""
+    result = ros2('lifecycle', 'set', '/can_bridge', transition)
+    assert result.returncode == 0, (transition, result.stdout, result.stderr)
+    assert result.stdout.strip() == 'Transitioning successful', \
+        (transition, result.stdout, result.stderr)
+
+
+def publishers_of(node: str) -> set[str]:
+    """Return the topics ``ros2 node info`` lists as the node's publishers."""
+    text = ros2('node', 'info', f'/{node}').stdout
+    block = text.split('Publishers:')[-1].split('Service Servers:')[0]
+    return set(re.findall(r'^\s+(/\S+): ', block, re.MULTILINE))
+
+
+def test_lifecycle_transitions_from_the_cli(quiet_bench: Bench) -> None:
+    sensors = set(topics.sensor_topics(AXES))
+
+    def state_is(state: str) -> Callable[[], None]:
+        def check() -> None:
+            assert lifecycle_state() == state
+        return check
+
+    def sensor_publishers(present: bool) -> Callable[[], None]:
+        def seen() -> bool:
+            published = publishers_of('can_bridge')
+            return sensors <= published if present else not sensors & published
+
+        def check() -> None:
+            # configure creates the simulator's sensor publishers, cleanup destroys them
+            assert poll(seen, 30.0), publishers_of('can_bridge')
+        return check
+
+    def channel_refused() -> None:
+        # the bus parameters take effect at configure: refused while configured
+        out, err = param_set('can_bridge', 'channel', 'other')
+        assert refused(out, err), (out, err)
+
+    assert lifecycle_state() == 'unconfigured'
+    lifecycle_set('configure')
+    concurrently({'get': state_is('inactive'), 'node info': sensor_publishers(True)})
+    lifecycle_set('activate')
+    concurrently({'get': state_is('active'), 'param set': channel_refused})
+    lifecycle_set('deactivate')
+    lifecycle_set('cleanup')   # only possible from inactive
+    concurrently({'get': state_is('unconfigured'), 'node info': sensor_publishers(False)})
+    quiet_bench.check_running('can_bridge')
+
+
+# --- phase 3: the simulator's rate, Ctrl-C ---------------------------------------------------
+
+def test_topic_hz_of_the_simulated_position(quiet_bench: Bench, processes: Any,
+                                            tmp_path: Path) -> None:
+    # A fresh plant_sim with only the idle can_bridge left: the measured rate is then the
+    # simulator's, not that of the other 1 kHz loops competing for the 2 cores.
+    for node in LOADS:
+        quiet_bench.stop(node)
+    sim = processes(run_command('plant_sim', quiet_bench.files['plant_sim'], {}))
+    topic = topics.position('compression')
+    hz = processes(['ros2', 'topic', 'hz', '--window', '1000', topic])
+    # ros2 topic hz waits for the topic, then reports once a second
+    assert hz.wait_for_output('average rate:', timeout=START_TIMEOUT), \
+        hz.output() + sim.output()
+    time.sleep(6.0)
+    hz.stop()   # ros2cli exits 2 (SIGINT) on Ctrl-C: not the node's exit code
+    rates = [float(x) for x in re.findall(r'average rate: ([\d.]+)', hz.output())]
+    code = sim.stop(timeout=30.0)
+    assert code == 0 and 'Traceback' not in sim.output(), (code, sim.output()[-3000:])
+    assert len(rates) >= 4, hz.output()
+    # The newest report: the mean interval of the last 1000 messages (about the last second).
+    rate = rates[-1]
+    print(f'ros2 topic hz {topic}: {rate:.1f} Hz (reports: {rates})')
+    # Configured for 1 kHz (bench.yaml simulation.sensor_rate). ros2 topic hz counts what its
+    # best-effort subscription receives; after a late tick plant_sim integrates the lag and
+    # publishes only the newest sample. So on a starved machine the count falls short: with
+    # a load average of 15 on the 2 cores (other test sessions) 105-180 Hz were measured,
+    # while an unloaded machine gives about 1000. Hence only a loose lower bound, far above
+    # what a stalled timer or the 1 Hz diagnostics rate would give; the upper bound catches
+    # publishing more than one sample per period (e.g. one per integration substep).
+    assert 50.0 <= rate <= 1050.0, rates
+
+
+@pytest.mark.parametrize('node', NODES)
+def test_sigint_to_the_group_exits_0_without_traceback(bench: Bench, node: str) -> None:
+    code = bench.stop(node)
+    output = bench.procs[node].output()
+    assert code == 0, (code, output[-3000:])
+    assert 'Traceback' not in output, output[-3000:]
+    if node == 'recorder':   # Ctrl-C closes the bag (README): rosbag2 metadata written
+        bag = Path(bench.overrides['recorder']['output'])
+        assert (bag / 'metadata.yaml').is_file(), sorted(bag.glob('*'))
