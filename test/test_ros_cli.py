@@ -85,8 +85,17 @@ def node_classes(node: str) -> tuple[type, ...]:
 
 
 def ros2(*args: str, timeout: float = CLI_TIMEOUT) -> subprocess.CompletedProcess:
-    """Run ``ros2 ARGS``; a hung CLI call fails the test (TimeoutExpired)."""
-    return run_ros2(args, timeout=timeout)
+    """Run ``ros2 ARGS``; a hung CLI call fails the test (TimeoutExpired).
+
+    ros2param gives a node's parameter services 5 s to be discovered by the CLI's fresh
+    participant, which a starved machine can exceed: such a call is repeated (twice at most;
+    every call here is idempotent).
+    """
+    for _ in range(2):
+        result = run_ros2(args, timeout=timeout)
+        if 'Wait for service timed out' not in result.stdout + result.stderr:
+            break
+    return result
 
 
 def poll(check: Callable[[], Any], timeout: float, interval: float = 0.5) -> Any:
@@ -218,13 +227,18 @@ def quiet_bench(bench: Bench) -> Bench:
 # --- phase 1: the package and the running graph -------------------------------------------
 
 def test_pkg_executables_lists_the_six_nodes(ros2_cli: str, ros_package: str) -> None:
+    # colcon installs every console script in lib/hydroservo_ros, the `hydroservo` command
+    # too; a pip install gets the six node scripts only
+    extra = {'hydroservo'}
     result = ros2('pkg', 'executables', PACKAGE)
     assert result.returncode == 0, result.stderr
     listed = [line.split() for line in result.stdout.splitlines() if line.strip()]
-    assert sorted(listed) == sorted([PACKAGE, node] for node in NODES)
+    assert all(len(entry) == 2 and entry[0] == PACKAGE for entry in listed), listed
+    names = {entry[1] for entry in listed}
+    assert set(NODES) <= names <= set(NODES) | extra, sorted(names)
     full = ros2('pkg', 'executables', '--full-path', PACKAGE).stdout.split()
-    assert sorted(full) == sorted(str(Path(ros_package) / 'lib' / PACKAGE / node)
-                                  for node in NODES)
+    assert sorted(full) == sorted(str(Path(ros_package) / 'lib' / PACKAGE / name)
+                                  for name in names)
 
 
 def test_ros2_run_starts_every_node(bench: Bench) -> None:
