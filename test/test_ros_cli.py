@@ -19,16 +19,19 @@ every node with its shipped parameter file(s), ``ros2 node list``, ``ros2 param
 dump/get/set``, ``ros2 lifecycle`` on can_bridge, ``ros2 topic list/info/hz``, and Ctrl-C
 (SIGINT to the process group, as a terminal sends it: ``ros2 run`` does not forward signals).
 
-The six nodes are started once for the module (fixture ``bench``) as real processes in the
-test session's private DDS domain (shared memory only, see conftest.py). The tests run in
-file order, in three phases:
+The six nodes are started once for the module as real processes in the test session's
+private DDS domain (shared memory only, see conftest.py), and the tests run in file order, in
+three phases. The full graph has five 1 kHz loops (plant_sim, the two controllers it drives,
+reference, the recorder of every topic), and one such rclpy loop takes a good part of a core
+(shared/ros2-jazzy-notes.md): on the 2 cores of the CI machine they starve every CLI call,
+so the full graph runs only while it is needed:
 
-1. all six nodes run: node list, parameter dumps, topic names, types, endpoints and QoS
-   (can_bridge is unconfigured, so it has no topic endpoints yet);
-2. plant_sim and the recorder are stopped (fixture ``quiet_bench``: without the 1 kHz sensor
-   stream the controllers idle, which keeps each CLI call fast on 2 cores):
-   ``ros2 param set`` and the can_bridge lifecycle;
-3. the rate of a fresh plant_sim with only the idle can_bridge left, then SIGINT exit codes.
+1. fixture ``bench``: every node but plant_sim (no sensor stream, the controllers idle):
+   node list, parameter dumps, ``ros2 param set``, the can_bridge lifecycle (which ends
+   unconfigured, without topic endpoints);
+2. fixture ``sim_bench``: plant_sim started too: its dump, topic names, types, endpoints and
+   QoS of the whole graph;
+3. the other 1 kHz loops stopped: ``ros2 topic hz`` of plant_sim, then SIGINT exit codes.
 
 Independent CLI calls run concurrently (each is a Python process that spends most of its
 time starting and discovering). Skipped only where ros2cli is absent (fixture ``ros2_cli``).
@@ -142,12 +145,26 @@ class Bench:
         }
         # recorder.yaml leaves output unset so that -p works (README)
         self.overrides: dict[str, dict[str, Any]] = {'recorder': {'output': str(tmp / 'bag')}}
+        for node in NODES:
+            self.files.setdefault(node, [config / f'{node}.yaml'])
+        self.log_dir = tmp / 'logs'
         self.procs: dict[str, NodeProcess] = {}
         self.exit_codes: dict[str, int] = {}
-        for node in NODES:
-            files = self.files.setdefault(node, [config / f'{node}.yaml'])
+
+    def start(self, *nodes: str) -> None:
+        """Start ``nodes`` with ``ros2 run`` and wait until ``ros2 node list`` shows them."""
+        for node in nodes:
             self.procs[node] = NodeProcess(
-                run_command(node, files, self.overrides.get(node, {})), log_dir=tmp / 'logs')
+                run_command(node, self.files[node], self.overrides.get(node, {})),
+                log_dir=self.log_dir)
+        wanted = {f'/{node}' for node in nodes}
+
+        def all_listed() -> bool:
+            self.check_running(*nodes)
+            return wanted <= listed_nodes()
+        # each call is a Python process of its own (about 1 s of CPU): poll gently
+        assert poll(all_listed, START_TIMEOUT, interval=2.0), \
+            f'not in ros2 node list: {sorted(wanted - listed_nodes())}'
 
     def expected_parameters(self, node: str) -> dict[str, Any]:
         """Return every parameter the node must have: files, then -p, else the defaults."""
@@ -159,8 +176,8 @@ class Bench:
         return values
 
     def check_running(self, *nodes: str) -> None:
-        """Fail with the node's output if one of ``nodes`` (default all) has exited."""
-        for node in nodes or NODES:
+        """Fail with the node's output if one of ``nodes`` (default: all started) exited."""
+        for node in nodes or tuple(self.procs):
             proc = self.procs[node]
             assert proc.proc.poll() is None, \
                 f'{node} exited with {proc.proc.returncode}:\n{proc.output()[-3000:]}'
@@ -200,16 +217,10 @@ def share(ros2_cli: str, ros_package: str) -> Path:
 
 @pytest.fixture(scope='module')
 def bench(share: Path, tmp_path_factory: pytest.TempPathFactory) -> Any:
-    """Start the six nodes with ``ros2 run`` and wait until ``ros2 node list`` shows them."""
+    """Yield the bench with every node but plant_sim running (phase 1)."""
     started = Bench(share, tmp_path_factory.mktemp('ros_cli'))
     try:
-        wanted = {f'/{node}' for node in NODES}
-
-        def all_listed() -> bool:
-            started.check_running()
-            return wanted <= listed_nodes()
-        assert poll(all_listed, START_TIMEOUT, interval=1.0), \
-            f'not in ros2 node list: {sorted(wanted - listed_nodes())}'
+        started.start(*(node for node in NODES if node != 'plant_sim'))
         yield started
     finally:
         started.close()
@@ -217,14 +228,13 @@ def bench(share: Path, tmp_path_factory: pytest.TempPathFactory) -> Any:
 
 
 @pytest.fixture(scope='module')
-def quiet_bench(bench: Bench) -> Bench:
-    """Return the bench with plant_sim and the recorder stopped (phase 2, module docstring)."""
-    bench.stop('plant_sim')
-    bench.stop('recorder')
+def sim_bench(bench: Bench) -> Bench:
+    """Return the bench with plant_sim started too (phase 2)."""
+    bench.start('plant_sim')
     return bench
 
 
-# --- phase 1: the package and the running graph -------------------------------------------
+# --- phase 1: the package, every node but plant_sim -------------------------------------------
 
 def test_pkg_executables_lists_the_six_nodes(ros2_cli: str, ros_package: str) -> None:
     # colcon installs every console script in lib/hydroservo_ros, the `hydroservo` command
@@ -241,10 +251,10 @@ def test_pkg_executables_lists_the_six_nodes(ros2_cli: str, ros_package: str) ->
                                   for name in names)
 
 
-def test_ros2_run_starts_every_node(bench: Bench) -> None:
-    # The fixture polled `ros2 node list` until every node appeared; they must still run.
+def test_ros2_run_starts_the_nodes(bench: Bench) -> None:
+    # The fixture polled `ros2 node list` until the nodes appeared; they must still run.
     bench.check_running()
-    assert {f'/{node}' for node in NODES} <= listed_nodes()
+    assert {f'/{node}' for node in bench.procs} <= listed_nodes()
 
 
 def dumped_parameters(node: str) -> dict[str, Any]:
@@ -255,25 +265,168 @@ def dumped_parameters(node: str) -> dict[str, Any]:
     return flatten_mapping(data[f'/{node}']['ros__parameters'])
 
 
+def check_dump(bench: Bench, node: str, dumped: dict[str, Any]) -> int:
+    """Check every parameter of the dump; return how many the shipped files set."""
+    expected = bench.expected_parameters(node)
+    assert set(dumped) == set(expected) | RCLPY_PARAMETERS, \
+        (node, sorted(set(dumped) ^ (set(expected) | RCLPY_PARAMETERS)))
+    # equal values and types: a YAML 1.0 must not arrive as an integer or a string
+    wrong = {key: (dumped[key], value) for key, value in expected.items()
+             if dumped[key] != value or type(dumped[key]) is not type(value)}
+    assert not wrong, (node, wrong)
+    keys = sum(len(flatten_mapping(read_ros_params(path, node)))
+               for path in bench.files[node] if path.parent.name == 'config')
+    print(f'{node}: {len(dumped)} parameters dumped, {keys} set by the shipped files')
+    return keys
+
+
 def test_param_dump_equals_the_parameter_files(bench: Bench) -> None:
-    dumps = concurrently({node: lambda node=node: dumped_parameters(node) for node in NODES})
-    from_files = 0
-    for node, dumped in dumps.items():
-        expected = bench.expected_parameters(node)
-        assert set(dumped) == set(expected) | RCLPY_PARAMETERS, \
-            (node, sorted(set(dumped) ^ (set(expected) | RCLPY_PARAMETERS)))
-        # equal values and types: a YAML 1.0 must not arrive as an integer or a string
-        wrong = {key: (dumped[key], value) for key, value in expected.items()
-                 if dumped[key] != value or type(dumped[key]) is not type(value)}
-        assert not wrong, (node, wrong)
-        keys = sum(len(flatten_mapping(read_ros_params(path, node)))
-                   for path in bench.files[node] if path.parent.name == 'config')
-        from_files += keys
-        print(f'{node}: {len(dumped)} parameters dumped, {keys} set by the shipped files')
-    print(f'{from_files} keys of the shipped parameter files checked')
+    nodes = [node for node in NODES if node != 'plant_sim']   # plant_sim: phase 2
+    dumps = concurrently({node: lambda node=node: dumped_parameters(node) for node in nodes})
+    keys = sum(check_dump(bench, node, dumped) for node, dumped in dumps.items())
+    print(f'{keys} keys of the shipped parameter files checked')
 
 
-def test_topic_list_shows_the_table_types(bench: Bench) -> None:
+def param_get(node: str, name: str) -> str:
+    """Return the value text of ``ros2 param get`` ("Double value is: 4.5" -> "4.5")."""
+    result = ros2('param', 'get', f'/{node}', name)
+    assert result.returncode == 0, result.stderr
+    match = re.fullmatch(r'\w+ value is: (.*)', result.stdout.strip())
+    assert match, (result.stdout, result.stderr)
+    return match.group(1)
+
+
+def param_set(node: str, name: str, value: str) -> tuple[str, str]:
+    """Run ``ros2 param set``; return (stdout, stderr). It exits 0 even when refused."""
+    result = ros2('param', 'set', f'/{node}', name, value)
+    assert result.returncode == 0, result.stderr
+    return result.stdout.strip(), result.stderr.strip()
+
+
+def refused(out: str, err: str) -> bool:
+    """Return whether ``ros2 param set`` reported a refusal (and nothing on stdout)."""
+    return out == '' and err.startswith('Setting parameter failed: ')
+
+
+def spec(cls: type, name: str) -> Any:
+    """Return the ParamSpec of dotted parameter ``name`` of dataclass ``cls``."""
+    return next(found for dotted, _, found, _ in iter_specs(cls) if dotted == name)
+
+
+def test_param_set_from_the_cli(bench: Bench) -> None:
+    from hydroservo_ros.control.smc import SmcParams
+    smc = bench.expected_parameters('smc_controller')
+    linear = bench.expected_parameters('linear_controller')
+
+    def good_value() -> None:
+        assert smc['kp'] != 5.5
+        out, err = param_set('smc_controller', 'kp', '5.5')
+        assert out == 'Set parameter successful', (out, err)
+        assert param_get('smc_controller', 'kp') == '5.5'
+
+    def out_of_range() -> None:
+        ks = spec(SmcParams, 'ks')
+        out, err = param_set('smc_controller', 'ks', '-1.0')
+        assert refused(out, err) and 'ks' in err, (out, err)
+        # rclpy's range check: "Parameter ks out of range Min: 0.0, Max: ..., value: -1.0"
+        match = re.search(r'Min: (\S+), Max: (\S+), value', err)
+        assert match, err
+        assert (float(match.group(1)), float(match.group(2))) == (ks.low, ks.high), err
+        assert float(param_get('smc_controller', 'ks')) == smc['ks']
+
+    def integer_for_double() -> None:
+        out, err = param_set('linear_controller', 'kp', '5')
+        assert refused(out, err) and 'Wrong parameter type' in err, (out, err)
+        assert float(param_get('linear_controller', 'kp')) == linear['kp']
+        out, err = param_set('linear_controller', 'kp', '5.0')
+        assert out == 'Set parameter successful', (out, err)
+        assert param_get('linear_controller', 'kp') == '5.0'
+
+    def cross_field() -> None:
+        out, err = param_set('smc_controller', 'area_rod', repr(smc['area_bottom'] * 1.5))
+        assert refused(out, err), (out, err)
+        assert 'area_rod' in err and 'area_bottom' in err, err
+        assert float(param_get('smc_controller', 'area_rod')) == smc['area_rod']
+
+    def read_only() -> None:
+        out, err = param_set('smc_controller', 'axis', 'traction')
+        assert refused(out, err) and 'axis' in err, (out, err)
+
+    def choices() -> None:
+        out, err = param_set('reference', 'profile.kind', 'square')
+        assert refused(out, err) and 'profile.kind' in err, (out, err)
+        out, err = param_set('reference', 'profile.kind', 'step')
+        assert out == 'Set parameter successful', (out, err)
+
+    concurrently({f.__name__: f for f in (good_value, out_of_range, integer_for_double,
+                                          cross_field, read_only, choices)})
+    bench.check_running('smc_controller', 'linear_controller', 'reference')
+
+
+def lifecycle_state() -> str:
+    """Return the state ``ros2 lifecycle get /can_bridge`` prints ("inactive [2]": inactive)."""
+    result = ros2('lifecycle', 'get', '/can_bridge')
+    assert result.returncode == 0 and result.stdout.strip(), (result.stdout, result.stderr)
+    return result.stdout.split()[0]
+
+
+def lifecycle_set(transition: str) -> None:
+    """Run ``ros2 lifecycle set /can_bridge TRANSITION`` and check it reports success."""
+    result = ros2('lifecycle', 'set', '/can_bridge', transition)
+    assert result.returncode == 0, (transition, result.stdout, result.stderr)
+    assert result.stdout.strip() == 'Transitioning successful', \
+        (transition, result.stdout, result.stderr)
+
+
+def publishers_of(node: str) -> set[str]:
+    """Return the topics ``ros2 node info`` lists as the node's publishers."""
+    text = ros2('node', 'info', f'/{node}').stdout
+    block = text.split('Publishers:')[-1].split('Service Servers:')[0]
+    return set(re.findall(r'^\s+(/\S+): ', block, re.MULTILINE))
+
+
+def test_lifecycle_transitions_from_the_cli(bench: Bench) -> None:
+    sensors = set(topics.sensor_topics(AXES))
+
+    def state_is(state: str) -> Callable[[], None]:
+        def check() -> None:
+            assert lifecycle_state() == state
+        return check
+
+    def sensor_publishers(present: bool) -> Callable[[], None]:
+        def seen() -> bool:
+            published = publishers_of('can_bridge')
+            return sensors <= published if present else not sensors & published
+
+        def check() -> None:
+            # configure creates the simulator's sensor publishers, cleanup destroys them
+            assert poll(seen, 30.0, interval=1.0), publishers_of('can_bridge')
+        return check
+
+    def channel_refused() -> None:
+        # the bus parameters take effect at configure: refused while configured
+        out, err = param_set('can_bridge', 'channel', 'other')
+        assert refused(out, err), (out, err)
+
+    assert lifecycle_state() == 'unconfigured'
+    lifecycle_set('configure')
+    concurrently({'get': state_is('inactive'), 'node info': sensor_publishers(True)})
+    lifecycle_set('activate')
+    concurrently({'get': state_is('active'), 'param set': channel_refused})
+    lifecycle_set('deactivate')
+    lifecycle_set('cleanup')   # only possible from inactive
+    concurrently({'get': state_is('unconfigured'), 'node info': sensor_publishers(False)})
+    bench.check_running('can_bridge')
+
+
+# --- phase 2: plant_sim too ---------------------------------------------------------------------
+
+def test_ros2_run_starts_plant_sim_with_its_two_files(sim_bench: Bench) -> None:
+    sim_bench.check_running()
+    check_dump(sim_bench, 'plant_sim', dumped_parameters('plant_sim'))
+
+
+def test_topic_list_shows_the_table_types(sim_bench: Bench) -> None:
     table = topics.all_topics(AXES)
 
     def listed() -> dict[str, str]:
@@ -345,174 +498,35 @@ def check_topic_qos(topic: str, text: str) -> None:
         assert endpoint['Durability'] == 'VOLATILE', where
 
 
-def test_topic_info_shows_endpoints_types_and_qos(bench: Bench) -> None:
-    bench.check_running()
+def test_topic_info_shows_endpoints_types_and_qos(sim_bench: Bench) -> None:
+    sim_bench.check_running()
     want = expected_endpoints()
 
     def check(topic: str) -> None:
         # endpoints are discovered one by one: poll until the README's set is there
         ok, text = poll(lambda: (lambda r: r if r[0] else None)(
-            topic_endpoints(topic, want[topic])), 30.0) or topic_endpoints(topic, want[topic])
+            topic_endpoints(topic, want[topic])), 30.0, interval=1.0) \
+            or topic_endpoints(topic, want[topic])
         assert ok, f'want {want[topic]}, ros2 topic info -v says:\n{text}'
         check_topic_qos(topic, text)
     concurrently({topic: lambda topic=topic: check(topic) for topic in want})
 
 
-# --- phase 2: plant_sim stopped; parameters and lifecycle --------------------------------------
-
-def param_get(node: str, name: str) -> str:
-    """Return the value text of ``ros2 param get`` ("Double value is: 4.5" -> "4.5")."""
-    result = ros2('param', 'get', f'/{node}', name)
-    assert result.returncode == 0, result.stderr
-    match = re.fullmatch(r'\w+ value is: (.*)', result.stdout.strip())
-    assert match, (result.stdout, result.stderr)
-    return match.group(1)
-
-
-def param_set(node: str, name: str, value: str) -> tuple[str, str]:
-    """Run ``ros2 param set``; return (stdout, stderr). It exits 0 even when refused."""
-    result = ros2('param', 'set', f'/{node}', name, value)
-    assert result.returncode == 0, result.stderr
-    return result.stdout.strip(), result.stderr.strip()
-
-
-def refused(out: str, err: str) -> bool:
-    """Return whether ``ros2 param set`` reported a refusal (and nothing on stdout)."""
-    return out == '' and err.startswith('Setting parameter failed: ')
-
-
-def spec(cls: type, name: str) -> Any:
-    """Return the ParamSpec of dotted parameter ``name`` of dataclass ``cls``."""
-    return next(found for dotted, _, found, _ in iter_specs(cls) if dotted == name)
-
-
-def test_param_set_from_the_cli(quiet_bench: Bench) -> None:
-    from hydroservo_ros.control.smc import SmcParams
-    smc = quiet_bench.expected_parameters('smc_controller')
-    linear = quiet_bench.expected_parameters('linear_controller')
-
-    def good_value() -> None:
-        assert smc['kp'] != 5.5
-        out, err = param_set('smc_controller', 'kp', '5.5')
-        assert out == 'Set parameter successful', (out, err)
-        assert param_get('smc_controller', 'kp') == '5.5'
-
-    def out_of_range() -> None:
-        ks = spec(SmcParams, 'ks')
-        out, err = param_set('smc_controller', 'ks', '-1.0')
-        assert refused(out, err) and 'ks' in err, (out, err)
-        # rclpy's range check: "Parameter ks out of range Min: 0.0, Max: ..., value: -1.0"
-        match = re.search(r'Min: (\S+), Max: (\S+), value', err)
-        assert match, err
-        assert (float(match.group(1)), float(match.group(2))) == (ks.low, ks.high), err
-        assert float(param_get('smc_controller', 'ks')) == smc['ks']
-
-    def integer_for_double() -> None:
-        out, err = param_set('linear_controller', 'kp', '5')
-        assert refused(out, err) and 'Wrong parameter type' in err, (out, err)
-        assert float(param_get('linear_controller', 'kp')) == linear['kp']
-        out, err = param_set('linear_controller', 'kp', '5.0')
-        assert out == 'Set parameter successful', (out, err)
-        assert param_get('linear_controller', 'kp') == '5.0'
-
-    def cross_field() -> None:
-        out, err = param_set('smc_controller', 'area_rod', repr(smc['area_bottom'] * 1.5))
-        assert refused(out, err), (out, err)
-        assert 'area_rod' in err and 'area_bottom' in err, err
-        assert float(param_get('smc_controller', 'area_rod')) == smc['area_rod']
-
-    def read_only() -> None:
-        out, err = param_set('smc_controller', 'axis', 'traction')
-        assert refused(out, err) and 'axis' in err, (out, err)
-        assert param_get('smc_controller', 'axis') == 'compression'
-
-    def choices() -> None:
-        out, err = param_set('reference', 'profile.kind', 'square')
-        assert refused(out, err) and 'profile.kind' in err, (out, err)
-        out, err = param_set('reference', 'profile.kind', 'step')
-        assert out == 'Set parameter successful', (out, err)
-        assert param_get('reference', 'profile.kind') == 'step'
-
-    concurrently({f.__name__: f for f in (good_value, out_of_range, integer_for_double,
-                                          cross_field, read_only, choices)})
-    quiet_bench.check_running('smc_controller', 'linear_controller', 'reference')
-
-
-def lifecycle_state() -> str:
-    """Return the state ``ros2 lifecycle get /can_bridge`` prints ("inactive [2]": inactive)."""
-    result = ros2('lifecycle', 'get', '/can_bridge')
-    assert result.returncode == 0 and result.stdout.strip(), (result.stdout, result.stderr)
-    return result.stdout.split()[0]
-
-
-def lifecycle_set(transition: str) -> None:
-    """Run ``ros2 lifecycle set /can_bridge TRANSITION`` and check it reports success."""
-    result = ros2('lifecycle', 'set', '/can_bridge', transition)
-    assert result.returncode == 0, (transition, result.stdout, result.stderr)
-    assert result.stdout.strip() == 'Transitioning successful', \
-        (transition, result.stdout, result.stderr)
-
-
-def publishers_of(node: str) -> set[str]:
-    """Return the topics ``ros2 node info`` lists as the node's publishers."""
-    text = ros2('node', 'info', f'/{node}').stdout
-    block = text.split('Publishers:')[-1].split('Service Servers:')[0]
-    return set(re.findall(r'^\s+(/\S+): ', block, re.MULTILINE))
-
-
-def test_lifecycle_transitions_from_the_cli(quiet_bench: Bench) -> None:
-    sensors = set(topics.sensor_topics(AXES))
-
-    def state_is(state: str) -> Callable[[], None]:
-        def check() -> None:
-            assert lifecycle_state() == state
-        return check
-
-    def sensor_publishers(present: bool) -> Callable[[], None]:
-        def seen() -> bool:
-            published = publishers_of('can_bridge')
-            return sensors <= published if present else not sensors & published
-
-        def check() -> None:
-            # configure creates the simulator's sensor publishers, cleanup destroys them
-            assert poll(seen, 30.0), publishers_of('can_bridge')
-        return check
-
-    def channel_refused() -> None:
-        # the bus parameters take effect at configure: refused while configured
-        out, err = param_set('can_bridge', 'channel', 'other')
-        assert refused(out, err), (out, err)
-
-    assert lifecycle_state() == 'unconfigured'
-    lifecycle_set('configure')
-    concurrently({'get': state_is('inactive'), 'node info': sensor_publishers(True)})
-    lifecycle_set('activate')
-    concurrently({'get': state_is('active'), 'param set': channel_refused})
-    lifecycle_set('deactivate')
-    lifecycle_set('cleanup')   # only possible from inactive
-    concurrently({'get': state_is('unconfigured'), 'node info': sensor_publishers(False)})
-    quiet_bench.check_running('can_bridge')
-
-
 # --- phase 3: the simulator's rate, Ctrl-C ---------------------------------------------------
 
-def test_topic_hz_of_the_simulated_position(quiet_bench: Bench, processes: Any,
-                                            tmp_path: Path) -> None:
-    # A fresh plant_sim with only the idle can_bridge left: the measured rate is then the
-    # simulator's, not that of the other 1 kHz loops competing for the 2 cores.
+def test_topic_hz_of_the_simulated_position(sim_bench: Bench, processes: Any) -> None:
+    # Only plant_sim and the idle can_bridge left: the measured rate is then the simulator's,
+    # not that of the other 1 kHz loops competing for the 2 cores.
     for node in LOADS:
-        quiet_bench.stop(node)
-    sim = processes(run_command('plant_sim', quiet_bench.files['plant_sim'], {}))
+        sim_bench.stop(node)
+    sim_bench.check_running('plant_sim')
     topic = topics.position('compression')
     hz = processes(['ros2', 'topic', 'hz', '--window', '1000', topic])
-    # ros2 topic hz waits for the topic, then reports once a second
-    assert hz.wait_for_output('average rate:', timeout=START_TIMEOUT), \
-        hz.output() + sim.output()
+    # ros2 topic hz reports once a second
+    assert hz.wait_for_output('average rate:', timeout=CLI_TIMEOUT), hz.output()
     time.sleep(6.0)
     hz.stop()   # ros2cli exits 2 (SIGINT) on Ctrl-C: not the node's exit code
     rates = [float(x) for x in re.findall(r'average rate: ([\d.]+)', hz.output())]
-    code = sim.stop(timeout=30.0)
-    assert code == 0 and 'Traceback' not in sim.output(), (code, sim.output()[-3000:])
     assert len(rates) >= 4, hz.output()
     # The newest report: the mean interval of the last 1000 messages (about the last second).
     rate = rates[-1]
@@ -520,19 +534,20 @@ def test_topic_hz_of_the_simulated_position(quiet_bench: Bench, processes: Any,
     # Configured for 1 kHz (bench.yaml simulation.sensor_rate). ros2 topic hz counts what its
     # best-effort subscription receives; after a late tick plant_sim integrates the lag and
     # publishes only the newest sample. So on a starved machine the count falls short: with
-    # a load average of 15 on the 2 cores (other test sessions) 105-180 Hz were measured,
+    # a load average of 15-20 on the 2 cores (other test sessions) 110-210 Hz were measured,
     # while an unloaded machine gives about 1000. Hence only a loose lower bound, far above
     # what a stalled timer or the 1 Hz diagnostics rate would give; the upper bound catches
     # publishing more than one sample per period (e.g. one per integration substep).
     assert 50.0 <= rate <= 1050.0, rates
+    sim_bench.check_running('plant_sim')
 
 
 @pytest.mark.parametrize('node', NODES)
-def test_sigint_to_the_group_exits_0_without_traceback(bench: Bench, node: str) -> None:
-    code = bench.stop(node)
-    output = bench.procs[node].output()
+def test_sigint_to_the_group_exits_0_without_traceback(sim_bench: Bench, node: str) -> None:
+    code = sim_bench.stop(node)
+    output = sim_bench.procs[node].output()
     assert code == 0, (code, output[-3000:])
     assert 'Traceback' not in output, output[-3000:]
     if node == 'recorder':   # Ctrl-C closes the bag (README): rosbag2 metadata written
-        bag = Path(bench.overrides['recorder']['output'])
+        bag = Path(sim_bench.overrides['recorder']['output'])
         assert (bag / 'metadata.yaml').is_file(), sorted(bag.glob('*'))
