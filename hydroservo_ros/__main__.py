@@ -40,7 +40,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
                   'linearized model of eqs (4)-(8) at an operating point'),
     'tune-linear': ('hydroservo_ros.control.tuning',
                     'Bode-criterion tuning of the P-PI cascade (needs the tuning extra)'),
-    'smc-bounds': ('hydroservo_ros.control.bounds',
+    'smc-bounds': ('hydroservo_ros.experiment.smc_bounds',
                    'check the sliding-mode gain conditions (31) and (33)'),
     'compare': ('hydroservo_ros.experiment.compare',
                 "reproduce the paper's controller comparison"),

@@ -20,6 +20,7 @@ import math
 from hydroservo_ros.control import bounds
 from hydroservo_ros.control.catalog import smc_params
 from hydroservo_ros.control.smc import SmcController
+from hydroservo_ros.experiment import smc_bounds
 from hydroservo_ros.experiment.profiles import ProfileParams
 from hydroservo_ros.experiment.runner import run_axis
 from hydroservo_ros.model import layout as L
@@ -110,7 +111,7 @@ def test_transient_mask_marks_time_after_reference_jumps():
 
 
 def test_evaluate_reference_set():
-    result = bounds.evaluate(BENCH, 'compression')
+    result = smc_bounds.evaluate(BENCH, 'compression')
     assert result['params'].variant == 'sigmoid'
     names = [b.profile for b in result['profiles']]
     assert names == ['sine', 'step', 'trapezoid']
@@ -129,8 +130,8 @@ def test_evaluate_reference_set():
 
 def test_cli_reports_conditions(capsys):
     parser = argparse.ArgumentParser()
-    bounds.add_arguments(parser)
-    rc = bounds.run(parser.parse_args([]))
+    smc_bounds.add_arguments(parser)
+    rc = smc_bounds.run(parser.parse_args([]))
     out = capsys.readouterr().out
     assert '(31)' in out and '(33)' in out and '(28)' in out
     assert 'bench dead zone 0.06262 -> satisfied' in out

@@ -20,9 +20,8 @@ import math
 
 from hydroservo_ros.__main__ import main
 from hydroservo_ros.analysis.metrics import axis_metrics
-from hydroservo_ros.control import bounds
 from hydroservo_ros.control.registry import make_controller
-from hydroservo_ros.experiment import sweep
+from hydroservo_ros.experiment import smc_bounds, sweep
 from hydroservo_ros.experiment.profiles import ProfileParams
 from hydroservo_ros.experiment.runner import run_axis
 from hydroservo_ros.experiment.uncertainty import (DEFAULT_UNCERTAINTY, draw_units, generate,
@@ -223,8 +222,8 @@ def test_smc_family_worst_case_beats_linear_on_the_default_uncertainty_set():
 
 def test_smc_bounds_sweep_agrees_with_the_nominal_evaluation():
     variants = generate(BENCH, parse_specs(DEFAULT_UNCERTAINTY), 3, seed=1)
-    result = bounds.evaluate_sweep(BENCH, variants, duration=8.0)
-    nominal = bounds.evaluate(BENCH, 'compression', duration=8.0)
+    result = smc_bounds.evaluate_sweep(BENCH, variants, duration=8.0)
+    nominal = smc_bounds.evaluate(BENCH, 'compression', duration=8.0)
     for key in ('ks31_sustained', 'ks31_all', 'ks28'):
         assert result['nominal'][key] == pytest.approx(nominal[key], rel=1e-12)
     assert result['nominal']['ks33_bench'] == nominal['ks33_bench']
@@ -272,20 +271,20 @@ def test_achievable_speed_is_the_open_loop_full_opening_speed():
 
     variants = generate(BENCH, parse_specs(['supply=10%', 'mass=20%', 'flow=10%']), 3, seed=1)
     benches = [BENCH] + variants.benches
-    simulated = bounds.achievable_speed(benches, 'compression')
+    simulated = smc_bounds.achievable_speed(benches, 'compression')
     for b, v in zip(benches, simulated):
         assert v == pytest.approx(max(speeds(b)), rel=1e-3)
 
 
 def test_smc_bounds_cli_states_nominal_and_uncertain_minimum_ks(capsys):
     parser = argparse.ArgumentParser()
-    bounds.add_arguments(parser)
-    rc = bounds.run(parser.parse_args(['--vary', '--n', '3', '--seed', '1', '--no-progress']))
+    smc_bounds.add_arguments(parser)
+    rc = smc_bounds.run(parser.parse_args(['--vary', '--n', '3', '--seed', '1', '--no-progress']))
     out = capsys.readouterr().out
     assert 'Minimum ks:' in out and 'for the nominal bench' in out
     assert 'for the uncertain bench' in out and 'Dead-zone condition (33)' in out
     assert rc in (0, 1)
     # without --vary the command behaves as before (nominal report only)
-    rc = bounds.run(parser.parse_args([]))
+    rc = smc_bounds.run(parser.parse_args([]))
     out = capsys.readouterr().out
     assert 'Bounds from a sweep' not in out and rc == 0

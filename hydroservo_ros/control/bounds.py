@@ -12,7 +12,7 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""Sliding-mode gain conditions (28), (31) and (33) for the configured bench: ``smc-bounds``.
+"""Sliding-mode gain conditions (28), (31) and (33): the model-based bound formulas.
 
 The paper bounds the switching gain ks by the largest time derivative of the hydraulic force
 F_p = A1 P1 - A2 P2 and by the dead zone:
@@ -21,41 +21,32 @@ F_p = A1 P1 - A2 P2 and by the dead zone:
 * (28), law (27) without feed-forward: ks > (H0/H1) (UB_dFp / (beta H0) + UB_xdot0);
 * (33), dead zone: ks > max(|f(d_z+)|, |f(d_z-)|), f of eq (19).
 
-UB_dFp is estimated, as the paper suggests, by simulating the validated model over the
-reference set (the step, sine and trapezoid of the comparison, 20 s each) in closed loop with
-the configured sliding-mode controller (``variant`` of config/smc_controller.yaml, the smooth
-final law by default: with a discontinuous law the estimate measures the law's own
-chattering). At every sample dF_p/dt = A1 dP1/dt - A2 dP2/dt is evaluated exactly from the
-model's right-hand side, and H0, H1 of eq (21) from the bench's valve gains, volumes and the
-measured pressures on the branch S(x_v) of the command. Two estimates are reported:
+This module holds the formulas only: dF_p/dt, H0 and H1 of eq (21) evaluated exactly from
+the model's right-hand side along a trajectory (:func:`force_rate_and_h`), the per-run
+statistics (:func:`profile_bound`), and the required gains (:func:`deadzone_bound`,
+:func:`ks28_bound`, :func:`required_gains`). Two estimates of (31) are kept:
 
 * all samples: includes the reaching transients right after a reference discontinuity
   (the step, the velocity jumps at the start of the sine and at the corners of the
   trapezoid), where the state is far from the sliding surface and kp z1 dominates;
-* sustained tracking: samples more than ``--settle`` seconds (0.5 s) after such a
+* sustained tracking: samples more than ``settle`` seconds (0.5 s) after such a
   discontinuity, where the state is expected on the surface and (31) must hold.
 
 The required gain for (31) is taken pointwise, max over t of |dF_p/dt| / (beta H1(t)) (a
-coarser bound, UB_dFp / (beta min H1), is printed too). beta is the bench's bulk modulus;
+coarser bound, UB_dFp / (beta min H1), is given too). beta is the bench's bulk modulus;
 (33) uses the bench's dead zone and the controller's estimate.
 
-With ``--vary`` (``smc-bounds --vary mass=20% beta=30% ... --n 200``, a bare ``--vary`` for
-the default uncertainty set) the same estimates are also made on N bench variants with the
-batch simulator (:func:`evaluate_sweep`), and the report states the minimum ks,
-max((31) sustained, (33)), for the nominal and for the uncertain bench (the worst variant),
-whether (33) holds on both, and (28) with UB_xdot0 from the reference set and from the
-load's achievable speed (valve wide open, per variant).
+The simulations that feed these formulas (the reference set, bench variants, the
+``smc-bounds`` command) live in :mod:`hydroservo_ros.experiment.smc_bounds`: control does
+not depend on experiment.
 """
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import math
-from pathlib import Path
-import sys
+from typing import Any, Sequence
 
-from hydroservo_ros.experiment.record import AxisRecord
 from hydroservo_ros.model import layout as L
 from hydroservo_ros.model._jit import njit
 from hydroservo_ros.model.cylinder import chamber_volumes, derivatives
@@ -139,7 +130,7 @@ class ProfileBound:
     h0_over_h1_max: float
 
 
-def profile_bound(bench: BenchParams, axis: str, name: str, record: AxisRecord,
+def profile_bound(bench: BenchParams, axis: str, name: str, record: Any,
                   settle: float) -> ProfileBound:
     """Evaluate the force-rate bound on one simulated run.
 
@@ -147,7 +138,8 @@ def profile_bound(bench: BenchParams, axis: str, name: str, record: AxisRecord,
         bench: Bench parameters (the true plant: valve gains, volumes, beta).
         axis: Axis name.
         name: Reference name for the report.
-        record: The simulated run.
+        record: The simulated run: an AxisRecord or any object with its ``t``, ``state``,
+            ``command``, ``reference_position`` and ``reference_velocity`` arrays.
         settle: Samples this long after a reference jump are transient [s].
     """
     p = L.pack_axis(bench, axis)
@@ -173,316 +165,43 @@ def deadzone_bound(dz_pos: float, dz_neg: float) -> float:
     return max(abs(f_valve(dz_pos)), abs(f_valve(dz_neg)))
 
 
-def evaluate(bench: BenchParams, axis: str = 'compression', config: Path | None = None,
-             variant: str | None = None, settle: float = DEFAULT_SETTLE,
-             duration: float = 20.0) -> dict:
-    """Simulate the reference set and evaluate conditions (28), (31) and (33).
+def ks28_bound(h0_over_h1_max, ub_ref_velocity, ub_force_rate, beta_h1_min):
+    """Return the right-hand side of (28), bounded from above by the run statistics.
+
+    H0/H1 (UB_dFp / (beta H0) + UB_xdot0) <= max(H0/H1) UB_xdot0 + UB_dFp / (beta min H1).
+    Works on floats and, element-wise, on arrays (one entry per bench).
+    """
+    return h0_over_h1_max * ub_ref_velocity + ub_force_rate / beta_h1_min
+
+
+def required_gains(bounds: Sequence[ProfileBound], bench: BenchParams, axis: str,
+                   deadzone_pos: float, deadzone_neg: float) -> dict[str, float]:
+    """Return the required ks of (28), (31) and (33) from the statistics of a reference set.
 
     Args:
-        bench: Bench parameters.
+        bounds: One :class:`ProfileBound` per simulated reference.
+        bench: The simulated bench (beta, dead zone).
         axis: Axis name.
-        config: SMC parameter file (None: config/smc_controller.yaml).
-        variant: Variant simulated (None: the file's).
-        settle: Transient window after a reference jump [s].
-        duration: Length of each simulated reference [s].
+        deadzone_pos: The controller's estimate of d_z+.
+        deadzone_neg: The controller's estimate of d_z-.
 
     Returns:
-        A dict with 'params' (SmcParams), 'profiles' (list of ProfileBound), and the
-        required gains 'ks31_all', 'ks31_sustained', 'ks31_coarse', 'ks28', 'ks33_bench',
-        'ks33_controller'.
+        A dict: 'beta', 'ub_force_rate', 'ub_ref_velocity', 'ks31_all', 'ks31_sustained',
+        'ks31_coarse', 'ks28', 'ks33_bench', 'ks33_controller'.
     """
-    from hydroservo_ros.control.catalog import smc_params
-    from hydroservo_ros.control.smc import SmcController
-    from hydroservo_ros.experiment.compare import paper_profiles
-    from hydroservo_ros.experiment.runner import run_axis
-
-    params = smc_params(config, variant)
-    bounds = []
-    for name, case in paper_profiles(bench, axis).items():
-        rec = run_axis(bench, axis, SmcController(params), case.profile, duration)
-        bounds.append(profile_bound(bench, axis, name, rec, settle))
     beta_h1_min = min(b.beta_h1_min for b in bounds)
     ub = max(b.ub_force_rate for b in bounds)
     ub_v = max(b.ub_ref_velocity for b in bounds)
     h_ratio = max(b.h0_over_h1_max for b in bounds)
     va = bench.axis(axis).valve
     p = L.pack_axis(bench, axis)
-    # (28): H0/H1 (UB_dFp / (beta H0) + UB_v) <= max(H0/H1) UB_v + UB_dFp / (beta min H1)
-    ks28 = h_ratio * ub_v + ub / (beta_h1_min)
     return {
-        'params': params, 'profiles': bounds, 'beta': float(p[L.BETA]),
+        'beta': float(p[L.BETA]),
         'ub_force_rate': ub, 'ub_ref_velocity': ub_v,
         'ks31_all': max(b.ks31_all for b in bounds),
         'ks31_sustained': max(b.ks31_sustained for b in bounds),
         'ks31_coarse': ub / beta_h1_min,
-        'ks28': ks28,
+        'ks28': ks28_bound(h_ratio, ub_v, ub, beta_h1_min),
         'ks33_bench': deadzone_bound(va.deadzone_pos, va.deadzone_neg),
-        'ks33_controller': deadzone_bound(params.deadzone_pos, params.deadzone_neg),
+        'ks33_controller': deadzone_bound(deadzone_pos, deadzone_neg),
     }
-
-
-def _verdict(ks: float, need: float) -> str:
-    return 'satisfied' if ks > need else 'NOT satisfied'
-
-
-def format_report(result: dict, axis: str, settle: float) -> str:
-    """Text report of :func:`evaluate`."""
-    prm = result['params']
-    ks = prm.ks
-    lines = [f'Sliding-mode gain conditions, {axis} axis, configured ks = {ks:g} '
-             f'(variant {prm.variant}, simulated over the reference set)',
-             f'{"reference":10s} {"UB|dFp/dt| [N/s]":>17s} {"at t [s]":>9s} '
-             f'{"sustained [N/s]":>16s} {"min beta H1 [N/s]":>18s} {"ks(31) all":>11s} '
-             f'{"ks(31) sustained":>17s} {"UB|dx0/dt| [m/s]":>17s}']
-    for b in result['profiles']:
-        lines.append(f'{b.profile:10s} {b.ub_force_rate:17.4g} {b.t_at_max:9.3f} '
-                     f'{b.ub_force_rate_sustained:16.4g} {b.beta_h1_min:18.4g} '
-                     f'{b.ks31_all:11.4g} {b.ks31_sustained:17.4g} {b.ub_ref_velocity:17.4g}')
-    lines += [
-        f'UB_dFp = {result["ub_force_rate"]:.4g} N/s, UB_xdot0 = '
-        f'{result["ub_ref_velocity"]:.4g} m/s, beta = {result["beta"]:.4g} Pa',
-        '(31) ks > max |dFp/dt| / (beta H1):',
-        f'    sustained tracking (> {settle:g} s after reference jumps): '
-        f'{result["ks31_sustained"]:.4g} -> {_verdict(ks, result["ks31_sustained"])}',
-        f'    all samples, reaching transients included: {result["ks31_all"]:.4g} -> '
-        f'{_verdict(ks, result["ks31_all"])}',
-        f'    coarse UB_dFp / (beta min H1): {result["ks31_coarse"]:.4g} -> '
-        f'{_verdict(ks, result["ks31_coarse"])}',
-        f'(33) ks > max(|f(dz+)|, |f(dz-)|): bench dead zone {result["ks33_bench"]:.4g} -> '
-        f'{_verdict(ks, result["ks33_bench"])}; controller estimate '
-        f'{result["ks33_controller"]:.4g} -> {_verdict(ks, result["ks33_controller"])}',
-        f'(28) law (27) without feed-forward, ks > H0/H1 (UB_dFp/(beta H0) + UB_xdot0): '
-        f'{result["ks28"]:.4g} -> {_verdict(ks, result["ks28"])} (why (29) adds the '
-        'feed-forward)',
-    ]
-    return '\n'.join(lines)
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Arguments of ``smc-bounds``."""
-    parser.add_argument('--axis', default='compression', choices=('compression', 'traction'))
-    parser.add_argument('--bench', type=Path, default=None, metavar='YAML',
-                        help='bench parameter file (default: config/bench.yaml)')
-    parser.add_argument('--config', type=Path, default=None, metavar='YAML',
-                        help='SMC parameter file (default: config/smc_controller.yaml)')
-    parser.add_argument('--variant', default=None, choices=('classic', 'feedforward',
-                                                            'sigmoid'),
-                        help="controller simulated for UB_dFp (default: the file's)")
-    parser.add_argument('--settle', type=float, default=DEFAULT_SETTLE, metavar='S',
-                        help='samples this long after a reference jump count as transient '
-                        f'[s] (default: {DEFAULT_SETTLE:g})')
-    add_sweep_arguments(parser)
-
-
-def run(args: argparse.Namespace) -> int:
-    """Run ``smc-bounds``; returns 0 if (31) (sustained) and (33) hold, 1 if not.
-
-    With ``--vary`` the verdict is the sweep's: 0 if ks exceeds the uncertain bench's minimum
-    ks (:func:`run_sweep`).
-    """
-    from hydroservo_ros.control.linearization import load_bench_or_default
-
-    try:
-        bench = load_bench_or_default(args.bench)
-        result = evaluate(bench, args.axis, args.config, args.variant, args.settle)
-    except ValueError as exc:
-        print(f'smc-bounds: {exc}', file=sys.stderr)
-        return 2
-    print(format_report(result, args.axis, args.settle))
-    if getattr(args, 'vary', None) is not None:
-        return run_sweep(args, bench)
-    ks = result['params'].ks
-    return 0 if ks > result['ks31_sustained'] and ks > result['ks33_bench'] else 1
-
-
-# --- Bounds from a sweep over bench variants (``smc-bounds --vary ...``) ---------------------
-#
-# The paper estimates UB_dFp and UB_xdot0 "by several simulations of the validated model". With
-# --vary the reference set is simulated on the nominal bench and on N variants drawn from an
-# uncertainty set (hydroservo_ros.experiment.uncertainty) with the batch simulator, and every
-# requirement is evaluated per variant, with that variant's own beta, valve gains and dead
-# zone. "Uncertain bench" is the worst over the nominal bench and the variants (the nominal
-# bench is a member of the set). UB_xdot0 is given two ways: the reference set's largest speed
-# (as above), and, the paper's choice, the sustained speed of the load with the valve wide
-# open (an open-loop run each way from 10 % and 90 % of the stroke, per variant).
-
-#: Open-loop runs that measure the achievable load speed [s] (settled within 0.2 s).
-SPEED_RUN = 0.5
-
-
-def achievable_speed(benches, axis: str, threads: int | None = None) -> np.ndarray:
-    """Sustained load speed [m/s] with the valve wide open, the faster way, for each bench.
-
-    Each bench runs SPEED_RUN seconds open loop at command +1 from 10 % of the stroke and at
-    -1 from 90 % (clipped to +-xv_max by the valve); the speed at the end of the run, when
-    the start transient (an overshoot of the hydraulic resonance) has died out, is the
-    achievable speed of that direction. Returns the larger of the two.
-    """
-    from hydroservo_ros.control.simple import OpenLoop, OpenLoopParams
-    from hydroservo_ros.experiment.batch import run_batch
-    from hydroservo_ros.experiment.profiles import ProfileParams
-
-    stroke = benches[0].axis(axis).cylinder.stroke
-    speeds = []
-    for command, start in ((1.0, 0.1), (-1.0, 0.9)):
-        res = run_batch(benches, OpenLoop(OpenLoopParams(command=command)),
-                        ProfileParams(kind='hold', offset=start * stroke), SPEED_RUN, 1e-3,
-                        axis, threads=threads, initial_position=start * stroke)
-        speeds.append(np.abs(res.final_state[:, L.V]))
-    return np.maximum(speeds[0], speeds[1])
-
-
-def evaluate_sweep(bench: BenchParams, variants, axis: str = 'compression',
-                   config: Path | None = None, variant: str | None = None,
-                   settle: float = DEFAULT_SETTLE, duration: float = 20.0,
-                   threads: int | None = None, progress=None) -> dict:
-    """Evaluate (28), (31) and (33) on the nominal bench and on every variant.
-
-    Args:
-        bench: Nominal bench.
-        variants: A :class:`~hydroservo_ros.experiment.uncertainty.VariantSet` of ``bench``.
-        axis: Axis name.
-        config: SMC parameter file (None: config/smc_controller.yaml).
-        variant: SMC variant simulated (None: the file's).
-        settle: Transient window after a reference jump [s].
-        duration: Length of each simulated reference [s].
-        threads: Worker threads (None: all cores).
-        progress: Called with the runs done so far (reference set and speed runs), or None.
-
-    Returns:
-        A dict: 'params', 'n', 'specs', 'ub_ref_velocity' [m/s], and per requirement (keys
-        'ks31_sustained', 'ks31_all', 'ks28', 'ks28_speed', 'ks33_bench', 'ks_min',
-        'ub_force_rate', 'ub_force_rate_sustained', 'speed') an array over
-        [nominal, variant 0, ...] under 'rows', with 'nominal', 'uncertain' (max over all
-        rows; min for nothing) and 'p95' (over the variants) summaries.
-    """
-    from hydroservo_ros.control.catalog import smc_params
-    from hydroservo_ros.control.smc import SmcController
-    from hydroservo_ros.experiment.batch import run_batch
-    from hydroservo_ros.experiment.compare import paper_profiles
-
-    params = smc_params(config, variant)
-    benches = [bench] + list(variants.benches)
-    cases = paper_profiles(bench, axis)
-    runs, done = (len(cases) + 2) * len(benches), 0
-
-    def report(rows: int) -> None:
-        if progress is not None:
-            progress(done + rows)
-
-    per_profile = []
-    ub_v = 0.0
-    for case in cases.values():
-        res = run_batch(benches, SmcController(params), case.profile, duration, 1e-3, axis,
-                        bounds=True, settle=settle, threads=threads, progress=report)
-        done += len(benches)
-        per_profile.append(res.metrics)
-        ub_v = max(ub_v, float(np.abs(res.reference_velocity).max()))
-    speed = achievable_speed(benches, axis, threads)
-    done = runs
-    report(0)
-
-    def worst(key: str, fn=np.maximum) -> np.ndarray:
-        out = per_profile[0][key]
-        for m in per_profile[1:]:
-            out = fn(out, m[key])
-        return out
-
-    ub = worst('ub_force_rate_n_per_s')
-    bh1 = worst('beta_h1_min_n_per_s', np.minimum)
-    ratio = worst('h0_over_h1_max_s_per_m')
-    rows = {
-        'ks31_sustained': worst('ks31_sustained'),
-        'ks31_all': worst('ks31_all'),
-        'ks28': ratio * ub_v + ub / bh1,
-        'ks28_speed': ratio * speed + ub / bh1,
-        'ks33_bench': np.array([deadzone_bound(b.axis(axis).valve.deadzone_pos,
-                                               b.axis(axis).valve.deadzone_neg)
-                                for b in benches]),
-        'ub_force_rate': ub,
-        'ub_force_rate_sustained': worst('ub_force_rate_sustained_n_per_s'),
-        'speed': speed,
-    }
-    rows['ks_min'] = np.maximum(rows['ks31_sustained'], rows['ks33_bench'])
-    return {
-        'params': params, 'n': len(variants), 'seed': variants.seed,
-        'specs': [s.text for s in variants.specs], 'ub_ref_velocity': ub_v, 'rows': rows,
-        'nominal': {k: float(v[0]) for k, v in rows.items()},
-        'uncertain': {k: float(np.max(v)) for k, v in rows.items()},
-        'p95': {k: float(np.percentile(v[1:], 95)) for k, v in rows.items()},
-        'ks33_controller': deadzone_bound(params.deadzone_pos, params.deadzone_neg),
-    }
-
-
-#: Rows of the sweep report: key, label.
-_SWEEP_ROWS = (
-    ('ks31_sustained', '(31) sustained tracking'),
-    ('ks31_all', '(31) all samples (reaching transients)'),
-    ('ks33_bench', '(33) dead zone of the bench'),
-    ('ks_min', 'minimum ks = max((31) sustained, (33))'),
-    ('ks28', '(28) UB_xdot0 = reference speed'),
-    ('ks28_speed', '(28) UB_xdot0 = achievable load speed'),
-)
-
-
-def format_sweep_report(result: dict, axis: str, settle: float) -> str:
-    """Text report of :func:`evaluate_sweep`."""
-    ks = result['params'].ks
-    nom, unc, p95 = result['nominal'], result['uncertain'], result['p95']
-    lines = [
-        '',
-        f'Bounds from a sweep: {result["n"]} bench variants of the {axis} axis (seed '
-        f'{result["seed"]}; {" ".join(result["specs"]) or "no variation"}); '
-        f'uncertain = worst of the nominal bench and the variants',
-        f'{"required ks":42s} {"nominal":>10s} {"p95":>10s} {"uncertain":>10s}  '
-        f'configured ks = {ks:g} on the uncertain bench',
-    ]
-    for key, label in _SWEEP_ROWS:
-        lines.append(f'{label:42s} {nom[key]:10.4g} {p95[key]:10.4g} {unc[key]:10.4g}  '
-                     f'{_verdict(ks, unc[key])}')
-    lines += [
-        f'{"UB_dFp [N/s], all samples":42s} {nom["ub_force_rate"]:10.4g} '
-        f'{p95["ub_force_rate"]:10.4g} {unc["ub_force_rate"]:10.4g}',
-        f'{"UB_dFp [N/s], sustained tracking":42s} {nom["ub_force_rate_sustained"]:10.4g} '
-        f'{p95["ub_force_rate_sustained"]:10.4g} {unc["ub_force_rate_sustained"]:10.4g}',
-        f'{"achievable load speed [m/s]":42s} {nom["speed"]:10.4g} {p95["speed"]:10.4g} '
-        f'{unc["speed"]:10.4g}',
-        f'UB_xdot0 of the reference set: {result["ub_ref_velocity"]:.4g} m/s; sustained: more '
-        f'than {settle:g} s after a reference jump',
-        f'Minimum ks: {nom["ks_min"]:.4g} for the nominal bench, {unc["ks_min"]:.4g} for the '
-        f'uncertain bench; configured ks = {ks:g} -> '
-        + ('enough' if ks > unc['ks_min'] else 'NOT enough') + ' for the uncertain bench.',
-        f'Dead-zone condition (33): nominal bench {_verdict(ks, nom["ks33_bench"])}, '
-        f'uncertain bench {_verdict(ks, unc["ks33_bench"])} (largest |f(d_z)| '
-        f'{unc["ks33_bench"]:.4g}); controller estimate {result["ks33_controller"]:.4g}.',
-    ]
-    return '\n'.join(lines)
-
-
-def add_sweep_arguments(parser: argparse.ArgumentParser) -> None:
-    """Add the sweep options of ``smc-bounds`` (--vary, --n, --seed, --distribution ...)."""
-    from hydroservo_ros.experiment.sweep import add_uncertainty_arguments
-
-    add_uncertainty_arguments(parser, 'the nominal bench only')
-    parser.add_argument('--no-progress', action='store_true', help='no progress bar')
-
-
-def run_sweep(args: argparse.Namespace, bench: BenchParams) -> int:
-    """Run the sweep part of ``smc-bounds``; 0 if ks > the uncertain bench's minimum ks."""
-    from hydroservo_ros.experiment.sweep import Progress, uncertainty_specs
-    from hydroservo_ros.experiment.uncertainty import generate
-
-    try:
-        variants = generate(bench, uncertainty_specs(args), args.n, args.seed, args.axis)
-        progress = Progress(5 * (args.n + 1), 'smc-bounds', not args.no_progress)
-        try:
-            result = evaluate_sweep(bench, variants, args.axis, args.config, args.variant,
-                                    args.settle, threads=args.threads or None,
-                                    progress=progress)
-        finally:
-            progress.close()
-    except ValueError as exc:
-        print(f'smc-bounds: {exc}', file=sys.stderr)
-        return 2
-    print(format_sweep_report(result, args.axis, args.settle))
-    return 0 if result['params'].ks > result['uncertain']['ks_min'] else 1
