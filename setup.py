@@ -38,6 +38,8 @@ setup(
         # numba compiles the model and control kernels (100x faster); not a rosdep key on
         # Ubuntu 24.04, so it is optional: without it the same kernels run as plain Python.
         'fast': ['numba>=0.58'],
+        # sweep / tune / smc-bounds --vary on a Dask cluster (--scheduler, --cluster local:N).
+        'distributed': ['distributed>=2024.1'],
     },
     zip_safe=True,
     maintainer='hydroservo_ros maintainers',

@@ -457,13 +457,25 @@ def steady_start_index(t: np.ndarray, ref_pos: np.ndarray, k_start: int) -> int:
     return first_index(t, start)
 
 
+def reference_trajectory(base: BenchParams, profile: ProfileParams, duration: float,
+                         control_period: float, axis: str = 'compression'
+                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Return the sample times [s], reference position [m] and velocity [m/s] of a batch."""
+    n = tick_count(duration, control_period)
+    t = np.arange(n) * control_period
+    ref_pos, ref_vel = evaluate(profile, t, base.axis(axis).cylinder.stroke)
+    return (t, np.ascontiguousarray(ref_pos, dtype=float),
+            np.ascontiguousarray(ref_vel, dtype=float))
+
+
 def run_batch(benches: Sequence[BenchParams] | BenchParams,
               controllers: Sequence[KernelController] | KernelController,
               profile: ProfileParams, duration: float, control_period: float = 1e-3,
               axis: str = 'compression', t_start: float = 0.0, *, bounds: bool = False,
               settle: float = 0.5, keep: bool = False, threads: int | None = None,
               progress: ProgressCallback | None = None, chunk: int | None = None,
-              initial_position: float | None = None) -> BatchResult:
+              initial_position: float | None = None,
+              reference: BenchParams | None = None) -> BatchResult:
     """Simulate rows of (bench, controller) pairs in closed loop on one reference.
 
     Args:
@@ -483,6 +495,9 @@ def run_batch(benches: Sequence[BenchParams] | BenchParams,
         chunk: Rows per kernel call (None: about 25 calls with a progress callback, else
             one call).
         initial_position: Start position of every row [m] (None: each bench's own).
+        reference: Bench whose stroke gives the reference and whose seed the sensor noise
+            (None: the first row's). A chunk of a larger batch passes the first bench of the
+            whole batch, so its rows equal those of the whole batch.
 
     Returns:
         The metrics of every row.
@@ -498,12 +513,9 @@ def run_batch(benches: Sequence[BenchParams] | BenchParams,
         raise ValueError('a batch needs at least one row')
     bench_list = _broadcast(bench_list, rows, 'benches')
     ctrl_list = _broadcast(ctrl_list, rows, 'controllers')
-    base = bench_list[0]
-    n = tick_count(duration, control_period)
-    t = np.arange(n) * control_period
-    ref_pos, ref_vel = evaluate(profile, t, base.axis(axis).cylinder.stroke)
-    ref_pos = np.ascontiguousarray(ref_pos, dtype=float)
-    ref_vel = np.ascontiguousarray(ref_vel, dtype=float)
+    base = bench_list[0] if reference is None else reference
+    t, ref_pos, ref_vel = reference_trajectory(base, profile, duration, control_period, axis)
+    n = t.size
     rng = np.random.default_rng(base.simulation.seed)
     z = np.ascontiguousarray(noise_draws(rng, n, len(AXES))[:, AXES.index(axis), :])
     plants = pack_plants(bench_list, axis, initial_position)

@@ -33,6 +33,7 @@ load's achievable speed (valve wide open, per variant).
 from __future__ import annotations
 
 import argparse
+import contextlib
 from pathlib import Path
 import sys
 
@@ -43,6 +44,9 @@ from hydroservo_ros.control.simple import OpenLoop, OpenLoopParams
 from hydroservo_ros.control.smc import SmcController
 from hydroservo_ros.experiment.batch import run_batch
 from hydroservo_ros.experiment.compare import paper_profiles
+from hydroservo_ros.experiment.distributed import (add_cluster_arguments, BatchSpec,
+                                                   BenchSource, ClusterError,
+                                                   executor_from_args)
 from hydroservo_ros.experiment.profiles import ProfileParams
 from hydroservo_ros.experiment.runner import run_axis
 from hydroservo_ros.experiment.sweep import (add_uncertainty_arguments, Progress,
@@ -169,20 +173,28 @@ def run(args: argparse.Namespace) -> int:
 SPEED_RUN = 0.5
 
 
-def achievable_speed(benches, axis: str, threads: int | None = None) -> np.ndarray:
+def achievable_speed(benches, axis: str, threads: int | None = None, executor=None,
+                     source=None) -> np.ndarray:
     """Sustained load speed [m/s] with the valve wide open, the faster way, for each bench.
 
     Each bench runs SPEED_RUN seconds open loop at command +1 from 10 % of the stroke and at
     -1 from 90 % (clipped to +-xv_max by the valve); the speed at the end of the run, when
     the start transient (an overshoot of the hydraulic resonance) has died out, is the
-    achievable speed of that direction. Returns the larger of the two.
+    achievable speed of that direction. Returns the larger of the two. With an entered
+    ``executor`` (:class:`~hydroservo_ros.experiment.distributed.DaskExecutor`) the runs go
+    to its cluster, the benches given by ``source`` (their BenchSource).
     """
     stroke = benches[0].axis(axis).cylinder.stroke
     speeds = []
     for command, start in ((1.0, 0.1), (-1.0, 0.9)):
-        res = run_batch(benches, OpenLoop(OpenLoopParams(command=command)),
-                        ProfileParams(kind='hold', offset=start * stroke), SPEED_RUN, 1e-3,
-                        axis, threads=threads, initial_position=start * stroke)
+        ctrl = OpenLoop(OpenLoopParams(command=command))
+        profile = ProfileParams(kind='hold', offset=start * stroke)
+        if executor is not None:
+            res = executor.run_batch(source, [ctrl], BatchSpec(
+                profile, SPEED_RUN, 1e-3, axis, initial_position=start * stroke))
+        else:
+            res = run_batch(benches, ctrl, profile, SPEED_RUN, 1e-3, axis, threads=threads,
+                            initial_position=start * stroke)
         speeds.append(np.abs(res.final_state[:, L.V]))
     return np.maximum(speeds[0], speeds[1])
 
@@ -190,7 +202,7 @@ def achievable_speed(benches, axis: str, threads: int | None = None) -> np.ndarr
 def evaluate_sweep(bench: BenchParams, variants, axis: str = 'compression',
                    config: Path | None = None, variant: str | None = None,
                    settle: float = DEFAULT_SETTLE, duration: float = 20.0,
-                   threads: int | None = None, progress=None) -> dict:
+                   threads: int | None = None, progress=None, executor=None) -> dict:
     """Evaluate (28), (31) and (33) on the nominal bench and on every variant.
 
     Args:
@@ -203,6 +215,8 @@ def evaluate_sweep(bench: BenchParams, variants, axis: str = 'compression',
         duration: Length of each simulated reference [s].
         threads: Worker threads (None: all cores).
         progress: Called with the runs done so far (reference set and speed runs), or None.
+        executor: An entered :class:`~hydroservo_ros.experiment.distributed.DaskExecutor`
+            to simulate on a Dask cluster, or None for this machine's threads.
 
     Returns:
         A dict: 'params', 'n', 'specs', 'ub_ref_velocity' [m/s], and per requirement (keys
@@ -222,13 +236,19 @@ def evaluate_sweep(bench: BenchParams, variants, axis: str = 'compression',
 
     per_profile = []
     ub_v = 0.0
+    source = BenchSource.of(variants)
     for case in cases.values():
-        res = run_batch(benches, SmcController(params), case.profile, duration, 1e-3, axis,
-                        bounds=True, settle=settle, threads=threads, progress=report)
+        if executor is not None:
+            res = executor.run_batch(source, [SmcController(params)], BatchSpec(
+                case.profile, duration, 1e-3, axis, bounds=True, settle=settle), report)
+        else:
+            res = run_batch(benches, SmcController(params), case.profile, duration, 1e-3,
+                            axis, bounds=True, settle=settle, threads=threads,
+                            progress=report)
         done += len(benches)
         per_profile.append(res.metrics)
         ub_v = max(ub_v, float(np.abs(res.reference_velocity).max()))
-    speed = achievable_speed(benches, axis, threads)
+    speed = achievable_speed(benches, axis, threads, executor, source)
     done = runs
     report(0)
 
@@ -313,20 +333,23 @@ def add_sweep_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the sweep options of ``smc-bounds`` (--vary, --n, --seed, --distribution ...)."""
     add_uncertainty_arguments(parser, 'the nominal bench only')
     parser.add_argument('--no-progress', action='store_true', help='no progress bar')
+    add_cluster_arguments(parser)
 
 
 def run_sweep(args: argparse.Namespace, bench: BenchParams) -> int:
     """Run the sweep part of ``smc-bounds``; 0 if ks > the uncertain bench's minimum ks."""
     try:
         variants = generate(bench, uncertainty_specs(args), args.n, args.seed, args.axis)
-        progress = Progress(5 * (args.n + 1), 'smc-bounds', not args.no_progress)
-        try:
-            result = evaluate_sweep(bench, variants, args.axis, args.config, args.variant,
-                                    args.settle, threads=args.threads or None,
-                                    progress=progress)
-        finally:
-            progress.close()
-    except ValueError as exc:
+        executor = executor_from_args(args)
+        with executor or contextlib.nullcontext():
+            progress = Progress(5 * (args.n + 1), 'smc-bounds', not args.no_progress)
+            try:
+                result = evaluate_sweep(bench, variants, args.axis, args.config, args.variant,
+                                        args.settle, threads=args.threads or None,
+                                        progress=progress, executor=executor)
+            finally:
+                progress.close()
+    except (ClusterError, ValueError) as exc:
         print(f'smc-bounds: {exc}', file=sys.stderr)
         return 2
     print(format_sweep_report(result, args.axis, args.settle))

@@ -37,6 +37,7 @@ first sine period (t >= 6 s for the default sine) unless ``--t-start`` says othe
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 from dataclasses import dataclass
 from datetime import datetime
@@ -51,6 +52,8 @@ from typing import Any, Mapping
 from hydroservo_ros.control.base import KernelController
 from hydroservo_ros.control.registry import best, entries, make_controller
 from hydroservo_ros.experiment.batch import BatchResult, run_batch
+from hydroservo_ros.experiment.distributed import (add_cluster_arguments, ClusterError,
+                                                   executor_from_args)
 from hydroservo_ros.experiment.options import (add_profile_arguments, profile_from_args,
                                                profile_options, window_start)
 from hydroservo_ros.experiment.profiles import ProfileParams
@@ -209,7 +212,8 @@ class SweepResult:
 def run_sweep(variants: VariantSet, controllers: Mapping[str, KernelController],
               profile: ProfileParams, duration: float, control_period: float = 1e-3,
               t_start: float = 0.0, threads: int | None = None,
-              progress: Any = None, bounds: bool = False, settle: float = 0.5) -> SweepResult:
+              progress: Any = None, bounds: bool = False, settle: float = 0.5,
+              executor: Any = None) -> SweepResult:
     """Run every controller on the nominal bench and on every variant.
 
     Args:
@@ -223,18 +227,28 @@ def run_sweep(variants: VariantSet, controllers: Mapping[str, KernelController],
         progress: Progress callback (rows done), or None.
         bounds: Also compute the sliding-mode bound statistics of every run.
         settle: Transient length after reference jumps for the bound statistics [s].
+        executor: A :class:`~hydroservo_ros.experiment.distributed.DaskExecutor` (entered)
+            to run the batch on a Dask cluster, or None for this machine's threads.
     """
     names = list(controllers)
-    # Load (or compile) the kernels first, so the wall time measures the simulations only.
-    run_batch(variants.base, list(controllers.values()), profile, 2 * control_period,
-              control_period, variants.axis, threads=threads)
-    benches = [variants.base] + list(variants.benches)
-    per = len(benches)
-    rows_bench = benches * len(names)
-    rows_ctrl = [controllers[n] for n in names for _ in range(per)]
-    batch = run_batch(rows_bench, rows_ctrl, profile, duration, control_period,
-                      variants.axis, t_start, bounds=bounds, settle=settle, threads=threads,
-                      progress=progress)
+    per = len(variants) + 1
+    if executor is not None:
+        from hydroservo_ros.experiment.distributed import BatchSpec, BenchSource
+
+        spec = BatchSpec(profile, duration, control_period, variants.axis, t_start, bounds,
+                         settle)
+        batch = executor.run_batch(BenchSource.of(variants), [controllers[n] for n in names],
+                                   spec, progress)
+    else:
+        # Load (or compile) the kernels first, so the wall time measures the simulations.
+        run_batch(variants.base, list(controllers.values()), profile, 2 * control_period,
+                  control_period, variants.axis, threads=threads)
+        benches = [variants.base] + list(variants.benches)
+        rows_bench = benches * len(names)
+        rows_ctrl = [controllers[n] for n in names for _ in range(per)]
+        batch = run_batch(rows_bench, rows_ctrl, profile, duration, control_period,
+                          variants.axis, t_start, bounds=bounds, settle=settle,
+                          threads=threads, progress=progress)
     nominal, metrics = {}, {}
     for j, name in enumerate(names):
         rows = slice(j * per, (j + 1) * per)
@@ -502,6 +516,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--no-progress', action='store_true', help='no progress bar')
     parser.add_argument('--out', type=Path, default=None,
                         help='output directory (default: runs/<time>_sweep)')
+    add_cluster_arguments(parser)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -517,15 +532,18 @@ def run(args: argparse.Namespace) -> int:
         controllers = {n: build_controller(n, bench, args.axis, controller_config(args, n),
                                            args.period) for n in names}
         t_start = window_start(args, profile)
-        progress = Progress((args.n + 1) * len(names), 'sweep', not args.no_progress)
-        try:
-            result = run_sweep(variants, controllers, profile, args.duration, args.period,
-                               t_start, args.threads or None, progress)
-        finally:
-            progress.close()
+        executor = executor_from_args(args)
+        with executor or contextlib.nullcontext():
+            progress = Progress((args.n + 1) * len(names), 'sweep', not args.no_progress)
+            try:
+                result = run_sweep(variants, controllers, profile, args.duration, args.period,
+                                   t_start, args.threads or None, progress,
+                                   executor=executor)
+            finally:
+                progress.close()
         out = args.out or Path('runs') / f'{datetime.now():%Y%m%d-%H%M%S}_sweep'
         paths = write_outputs(result, out, args.plot, command)
-    except (ParameterError, ValueError, OSError) as exc:
+    except (ClusterError, ParameterError, ValueError, OSError) as exc:
         print(f'sweep: {exc}', file=sys.stderr)
         return 2
     print(markdown_table(result))

@@ -44,6 +44,7 @@ parameter with its comment, and the node-level keys of the source file) and
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 from dataclasses import dataclass
 from datetime import datetime
@@ -58,6 +59,8 @@ from typing import Any, Sequence
 from hydroservo_ros.control.base import KernelController
 from hydroservo_ros.control.catalog import ROS_BUILTIN_KEYS
 from hydroservo_ros.experiment.batch import run_batch
+from hydroservo_ros.experiment.distributed import (add_cluster_arguments, BenchSource,
+                                                   ClusterError, executor_from_args)
 from hydroservo_ros.experiment.options import (add_profile_arguments, profile_from_args,
                                                window_start)
 from hydroservo_ros.experiment.profiles import ProfileParams
@@ -144,12 +147,17 @@ class Problem:
         t_start: Start of the metrics window [s].
         span: Search within a factor ``span`` of the initial gains.
         threads: Worker threads (None: all cores).
+        executor: An entered :class:`~hydroservo_ros.experiment.distributed.DaskExecutor`
+            to simulate on a Dask cluster, or None for this machine's threads.
+        source: With an executor, the recipe of ``benches``
+            (:class:`~hydroservo_ros.experiment.distributed.BenchSource`).
     """
 
     def __init__(self, base: KernelController, gains: Sequence[str],
                  benches: Sequence[BenchParams], profile: ProfileParams, duration: float,
                  period: float, axis: str, t_start: float, span: float = 10.0,
-                 threads: int | None = None) -> None:
+                 threads: int | None = None, executor: Any = None,
+                 source: Any = None) -> None:
         self.base = base
         self.config = base.config
         self.names = list(gains)
@@ -165,6 +173,9 @@ class Problem:
         self.benches = list(benches)
         self.profile, self.duration, self.period = profile, duration, period
         self.axis, self.t_start, self.threads = axis, t_start, threads
+        if executor is not None and (source is None or len(source) != len(self.benches)):
+            raise ValueError('a distributed Problem needs the BenchSource of its benches')
+        self.executor, self.source = executor, source
         lo, hi = [], []
         for g, v in zip(self.names, self.x0):
             spec = spec_of(type(self.config), g)
@@ -201,9 +212,15 @@ class Problem:
         """
         ctrls = [self.controller(c) for c in configs]
         nb = len(self.benches)
-        res = run_batch(self.benches * len(ctrls), [c for c in ctrls for _ in range(nb)],
-                        self.profile, self.duration, self.period, self.axis, self.t_start,
-                        threads=self.threads)
+        if self.executor is not None:
+            from hydroservo_ros.experiment.distributed import BatchSpec
+
+            res = self.executor.run_batch(self.source, ctrls, BatchSpec(
+                self.profile, self.duration, self.period, self.axis, self.t_start))
+        else:
+            res = run_batch(self.benches * len(ctrls), [c for c in ctrls for _ in range(nb)],
+                            self.profile, self.duration, self.period, self.axis,
+                            self.t_start, threads=self.threads)
         self.simulations += len(ctrls) * nb
         out = []
         for j in range(len(ctrls)):
@@ -369,6 +386,54 @@ def _metrics_table(before: Evaluation, after: Evaluation, robust: bool) -> str:
     return '\n'.join(lines)
 
 
+def _tuned_and_written(args: argparse.Namespace, problem: Problem, best: Evaluation,
+                       before: Evaluation, bench: BenchParams, profile: ProfileParams,
+                       t_start: float, source: Path | None, gains: Sequence[str],
+                       constraints: Sequence[Constraint]) -> tuple[Path, Evaluation, Path]:
+    """Write tuned_<controller>.yaml and tune.json; return the YAML, its evaluation, OUT.
+
+    The evaluation is of the file read back (what the node will run).
+    """
+    out = args.out or Path('runs') / f'{datetime.now():%Y%m%d-%H%M%S}_tune_{args.controller}'
+    out.mkdir(parents=True, exist_ok=True)
+    if source is None and args.controller in CONFIG_FILES:
+        source = default_config_path(CONFIG_FILES[args.controller])
+    scope = (f'the worst of the nominal bench and {args.robust} variants (seed {args.seed})'
+             if args.robust else 'the nominal bench')
+    unit = METRICS[args.objective][2]
+    header = '\n'.join(textwrap.wrap(
+        f'Gains of {args.controller} tuned by `python -m hydroservo_ros tune` for {scope}: '
+        f'minimize {args.objective}'
+        + (' subject to ' + ', '.join(args.constraint) if args.constraint else '')
+        + f' on the {profile.kind} reference ({args.duration:g} s, metrics from '
+        f't = {t_start:g} s, {args.method}). {args.objective}: '
+        f'{before.worst[args.objective]:.4g} {unit} with the initial gains, '
+        f'{best.worst[args.objective]:.4g} {unit} with these.', 94))
+    changes = [f'{g}: {before.gains[g]:.6g} -> {best.gains[g]:.6g}' for g in gains]
+    header += '\n' + '\n'.join(changes)
+    header += ('\nUse: ros2 run hydroservo_ros ' + NODE_NAMES.get(args.controller, '')
+               + f' --ros-args --params-file tuned_{args.controller}.yaml' if
+               args.controller in CONFIG_FILES else '')
+    path = out / f'tuned_{args.controller}.yaml'
+    path.write_text(tuned_yaml(problem, best, args.controller, source, header))
+    # What the node will run: the file read back (every parameter at YAML precision).
+    written = build_controller(args.controller, bench, args.axis, path, args.period)
+    worst, nominal = problem.simulate([written.config])[0]
+    best = Evaluation(best.gains, worst, nominal)
+    doc = {
+        'controller': args.controller, 'objective': args.objective,
+        'constraints': args.constraint, 'robust': args.robust, 'seed': args.seed,
+        'method': args.method, 'gains': list(gains), 'simulations': problem.simulations,
+        'before': dataclasses.asdict(before), 'after': dataclasses.asdict(best),
+        'feasible': violation(best, constraints) == 0.0,
+        'history': [dataclasses.asdict(e) for e in problem.history],
+    }
+    from hydroservo_ros.analysis.metrics import jsonable
+
+    (out / 'tune.json').write_text(json.dumps(jsonable(doc), indent=1) + '\n')
+    return path, best, out
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Declare the options of ``tune``."""
     parser.add_argument('--controller', choices=sorted(DEFAULT_GAINS), default='smc_ff_sigmoid',
@@ -400,6 +465,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--no-progress', action='store_true', help='no progress bar')
     parser.add_argument('--out', type=Path, default=None,
                         help='output directory (default: runs/<time>_tune_<controller>)')
+    add_cluster_arguments(parser)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -414,60 +480,30 @@ def run(args: argparse.Namespace) -> int:
         source = controller_config(args, args.controller)
         base = build_controller(args.controller, bench, args.axis, source, args.period)
         benches = [bench]
+        variants = None
         if args.robust > 0:
             variants = generate(bench, uncertainty_specs(args), args.robust, args.seed,
                                 args.axis)
             benches += variants.benches
         gains = args.gains or DEFAULT_GAINS[args.controller]
-        problem = Problem(base, gains, benches, profile, args.duration, args.period,
-                          args.axis, t_start, args.span, args.threads or None)
-        total = args.maxiter * (max(5, 15 // len(gains)) * len(gains) if args.method == 'de'
-                                else 1) + 1
-        progress = Progress(total, 'tune', not args.no_progress, 'candidate')
-        try:
-            best = optimize(problem, args.objective, constraints, args.method, args.maxiter,
-                            args.seed, progress)
-        finally:
-            progress.close()
-        before = problem.evaluate(np.zeros(len(gains)))
-        out = args.out or Path('runs') / f'{datetime.now():%Y%m%d-%H%M%S}_tune_{args.controller}'
-        out.mkdir(parents=True, exist_ok=True)
-        if source is None and args.controller in CONFIG_FILES:
-            source = default_config_path(CONFIG_FILES[args.controller])
-        scope = (f'the worst of the nominal bench and {args.robust} variants (seed {args.seed})'
-                 if args.robust else 'the nominal bench')
-        unit = METRICS[args.objective][2]
-        header = '\n'.join(textwrap.wrap(
-            f'Gains of {args.controller} tuned by `python -m hydroservo_ros tune` for {scope}: '
-            f'minimize {args.objective}'
-            + (' subject to ' + ', '.join(args.constraint) if args.constraint else '')
-            + f' on the {profile.kind} reference ({args.duration:g} s, metrics from '
-            f't = {t_start:g} s, {args.method}). {args.objective}: '
-            f'{before.worst[args.objective]:.4g} {unit} with the initial gains, '
-            f'{best.worst[args.objective]:.4g} {unit} with these.', 94))
-        changes = [f'{g}: {before.gains[g]:.6g} -> {best.gains[g]:.6g}' for g in gains]
-        header += '\n' + '\n'.join(changes)
-        header += ('\nUse: ros2 run hydroservo_ros ' + NODE_NAMES.get(args.controller, '')
-                   + f' --ros-args --params-file tuned_{args.controller}.yaml' if
-                   args.controller in CONFIG_FILES else '')
-        path = out / f'tuned_{args.controller}.yaml'
-        path.write_text(tuned_yaml(problem, best, args.controller, source, header))
-        # What the node will run: the file read back (every parameter at YAML precision).
-        written = build_controller(args.controller, bench, args.axis, path, args.period)
-        worst, nominal = problem.simulate([written.config])[0]
-        best = Evaluation(best.gains, worst, nominal)
-        doc = {
-            'controller': args.controller, 'objective': args.objective,
-            'constraints': args.constraint, 'robust': args.robust, 'seed': args.seed,
-            'method': args.method, 'gains': list(gains), 'simulations': problem.simulations,
-            'before': dataclasses.asdict(before), 'after': dataclasses.asdict(best),
-            'feasible': violation(best, constraints) == 0.0,
-            'history': [dataclasses.asdict(e) for e in problem.history],
-        }
-        from hydroservo_ros.analysis.metrics import jsonable
-
-        (out / 'tune.json').write_text(json.dumps(jsonable(doc), indent=1) + '\n')
-    except (ParameterError, ValueError, OSError) as exc:
+        executor = executor_from_args(args)
+        with executor or contextlib.nullcontext():
+            problem = Problem(base, gains, benches, profile, args.duration, args.period,
+                              args.axis, t_start, args.span, args.threads or None, executor,
+                              BenchSource.of(variants, bench))
+            total = args.maxiter * (max(5, 15 // len(gains)) * len(gains)
+                                    if args.method == 'de' else 1) + 1
+            progress = Progress(total, 'tune', not args.no_progress, 'candidate')
+            try:
+                best = optimize(problem, args.objective, constraints, args.method,
+                                args.maxiter, args.seed, progress)
+            finally:
+                progress.close()
+            before = problem.evaluate(np.zeros(len(gains)))
+            written = _tuned_and_written(args, problem, best, before, bench, profile, t_start,
+                                         source, gains, constraints)
+        path, best, out = written
+    except (ClusterError, ParameterError, ValueError, OSError) as exc:
         print(f'tune: {exc}', file=sys.stderr)
         return 2
     print(_metrics_table(before, best, args.robust > 0))

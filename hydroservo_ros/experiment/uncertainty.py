@@ -280,9 +280,16 @@ class VariantSet:
         }
 
 
-def draw_units(spec_name: str, seed: int, n: int) -> np.ndarray:
-    """Uniform draws in [0, 1) of one specification (see the module docstring)."""
+def draw_units(spec_name: str, seed: int, n: int, start: int = 0) -> np.ndarray:
+    """Uniform draws in [0, 1) of one specification (see the module docstring).
+
+    Returns the draws of variants ``start`` to ``start + n - 1``: the generator is advanced
+    past the first ``start`` draws (one 64-bit output per draw), so a variant's draw depends
+    on its index only, whichever range it is drawn in.
+    """
     rng = np.random.default_rng([int(seed), zlib.crc32(spec_name.encode())])
+    if start:
+        rng.bit_generator.advance(int(start))
     return rng.random(n)
 
 
@@ -302,6 +309,33 @@ def generate(base: BenchParams, specs: Sequence[UncertainSpec], n: int, seed: in
     """
     if n < 1:
         raise ParameterError(f'number of variants n = {n!r} must be at least 1')
+    factors, values, clipped = _draw(base, specs, seed, 0, n)
+    benches = _build(base, values, 0, n)
+    return VariantSet(base, axis, list(specs), int(seed), factors, benches, values, clipped)
+
+
+def generate_range(base: BenchParams, specs: Sequence[UncertainSpec], seed: int, start: int,
+                   stop: int) -> list[BenchParams]:
+    """Return variants ``start`` to ``stop - 1`` of :func:`generate`, without the others.
+
+    Each variant is drawn from its index (:func:`draw_units`), so these benches equal
+    ``generate(base, specs, n, seed).benches[start:stop]`` for any n >= stop: a worker of a
+    distributed sweep draws its own chunk of variants.
+
+    Raises:
+        ParameterError: a variant breaks a cross-field constraint, or a bad range.
+    """
+    if not 0 <= start <= stop:
+        raise ParameterError(f'bad variant range {start}..{stop}')
+    if start == stop:
+        return []
+    _, values, _ = _draw(base, specs, seed, start, stop - start)
+    return _build(base, values, start, stop - start)
+
+
+def _draw(base: BenchParams, specs: Sequence[UncertainSpec], seed: int, start: int,
+          n: int) -> tuple[np.ndarray, dict[str, np.ndarray], dict[str, int]]:
+    """Return the factors, values and clip counts of variants ``start`` .. ``start + n - 1``."""
     if seed < 0:
         raise ParameterError(f'seed = {seed!r} must be non-negative')
     ranges = _float_fields()
@@ -310,7 +344,7 @@ def generate(base: BenchParams, specs: Sequence[UncertainSpec], n: int, seed: in
     values: dict[str, np.ndarray] = {}
     clipped: dict[str, int] = {}
     for j, s in enumerate(specs):
-        factors[:, j] = s.factors(draw_units(s.name, seed, n))
+        factors[:, j] = s.factors(draw_units(s.name, seed, n, start))
         for f in s.fields:
             raw = np.array([round_yaml(v) for v in float(flat[f]) * factors[:, j]])
             spec = ranges[f]
@@ -319,14 +353,20 @@ def generate(base: BenchParams, specs: Sequence[UncertainSpec], n: int, seed: in
             vals = np.clip(raw, lo, hi)
             clipped[f] = int(np.count_nonzero(vals != raw))
             values[f] = vals
+    return factors, values, clipped
+
+
+def _build(base: BenchParams, values: dict[str, np.ndarray], start: int,
+           n: int) -> list[BenchParams]:
+    """Return the ``n`` benches of drawn values (numbered from ``start`` in errors)."""
     benches = []
     for i in range(n):
         try:
             benches.append(replace_fields(base, {f: float(v[i]) for f, v in values.items()}))
         except ParameterError as exc:
             varied = ', '.join(f'{f} = {float(v[i]):g}' for f, v in values.items())
-            raise ParameterError(f'variant {i} ({varied}) rejected: {exc}') from None
-    return VariantSet(base, axis, list(specs), int(seed), factors, benches, values, clipped)
+            raise ParameterError(f'variant {start + i} ({varied}) rejected: {exc}') from None
+    return benches
 
 
 def replace_fields(obj: Any, changes: dict[str, float], prefix: str = '') -> Any:
