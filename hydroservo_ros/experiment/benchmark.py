@@ -28,12 +28,16 @@ cores), after a short warm-up that loads or compiles the kernels. It prints the 
 real-time factor (variants x simulated seconds per wall second, end to end: drawing and
 packing the variants plus simulating them), the kernel-only figure, a one-thread figure on a
 tenth of the variants (per-core speed and parallel efficiency) and the load average, since
-other processes on the machine share its cores.
+other processes on the machine share its cores. With ``--cluster local:N`` or ``--scheduler
+ADDRESS`` as well it runs the same sweep (nominal bench and variants) on local threads and on
+the Dask cluster and prints the speedup, the chunking, the scheduling overhead per chunk
+and whether the two results are identical (:func:`cluster_sweep_benchmark`).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 from pathlib import Path
@@ -74,6 +78,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--threads', type=int, default=0,
                         help='worker threads of --sweep (default 0: all cores)')
     parser.add_argument('--seed', type=int, default=1, help='seed of the --sweep variants')
+    from hydroservo_ros.experiment.distributed import add_cluster_arguments
+
+    add_cluster_arguments(parser)
 
 
 def radau_error(bench, axis: str, commands: np.ndarray, period: float) -> dict[str, float]:
@@ -171,8 +178,108 @@ def sweep_benchmark(args: argparse.Namespace) -> dict:
     }
 
 
+#: Near-empty tasks (one row of one control tick) timed for the scheduling overhead.
+OVERHEAD_TASKS = 200
+
+
+def cluster_sweep_benchmark(args: argparse.Namespace) -> dict:
+    """Time the sweep of ``--sweep`` locally on threads and on the Dask cluster.
+
+    Both run the nominal bench and ``args.n`` variants. Local: drawing the variants plus the
+    batch on all cores (end to end). Cluster: every chunk submitted, run (the workers draw
+    their variants) and gathered; the cluster's start and warm-up are timed apart. The
+    results are compared bit for bit. The scheduling overhead per chunk is the wall time of
+    OVERHEAD_TASKS near-empty chunks (one row of one tick each, through the same path) times
+    the worker threads, divided by the chunks: the worker time a chunk costs beyond its
+    simulation, an upper bound since client and scheduler latency count in it.
+    """
+    from hydroservo_ros.experiment import batch
+    from hydroservo_ros.experiment import distributed as dist
+    from hydroservo_ros.experiment.uncertainty import (DEFAULT_UNCERTAINTY, generate,
+                                                       parse_specs)
+
+    bench = load_bench(args.bench)
+    profile = ProfileParams(kind='sine')
+    controller = make_controller(args.controller, bench, args.axis, None, args.period)
+    controller.name = args.controller
+    specs = parse_specs(DEFAULT_UNCERTAINTY, args.axis)
+    batch.run_batch(bench, controller, profile, 10 * args.period, args.period,
+                    args.axis)  # loads (or compiles) the parallel kernel
+    load_before = os.getloadavg()[0]
+    t0 = time.perf_counter()
+    variants = generate(bench, specs, args.n, args.seed, args.axis)
+    local = batch.run_batch([bench] + variants.benches, controller, profile, args.duration,
+                            args.period, args.axis, threads=args.threads or None)
+    local_wall = time.perf_counter() - t0
+    executor = dist.executor_from_args(args)
+    t0 = time.perf_counter()
+    with executor:
+        startup = time.perf_counter() - t0
+        spec = dist.BatchSpec(profile, args.duration, args.period, args.axis)
+        job = dist.Job(dist.BenchSource.of(variants), (controller,), spec, dist.identity())
+        chunk = executor.chunk_rows(job)
+        t0 = time.perf_counter()
+        remote = executor.run_rows(job)
+        remote_wall = time.perf_counter() - t0
+        tasks = executor.last_tasks
+        threads = executor.threads()
+        tiny = dist.Job(dist.BenchSource.of(variants), (controller,),
+                        dist.BatchSpec(profile, args.period, args.period, args.axis),
+                        dist.identity())
+        saved, executor.chunk = executor.chunk, 1
+        tiny = dataclasses.replace(tiny, source=dataclasses.replace(
+            tiny.source, n=min(tiny.source.n, OVERHEAD_TASKS - 1)))
+        t0 = time.perf_counter()
+        executor.run_rows(tiny)
+        tiny_wall = time.perf_counter() - t0
+        executor.chunk = saved
+        tiny_tasks = executor.last_tasks
+    identical = all(np.array_equal(local.metrics[k], remote.metrics[k], equal_nan=True)
+                    for k in local.metrics) and np.array_equal(local.final_state,
+                                                               remote.final_state)
+    rows = len(variants) + 1
+    overhead = tiny_wall * threads / tiny_tasks
+    # Worker time of one chunk's simulation, from the local run's per-thread throughput.
+    row_thread_s = local.wall_s * local.threads / rows
+    return {
+        'benchmark': 'batch sweep on a Dask cluster against local threads',
+        'cluster': executor.where,
+        'controller': args.controller,
+        'variants': args.n,
+        'rows': rows,
+        'simulated_s_per_row': args.duration,
+        'control_period_s': args.period,
+        'cpu_count': os.cpu_count(),
+        'local_threads': local.threads,
+        'local_wall_s': local_wall,
+        'local_kernel_wall_s': local.wall_s,
+        'cluster_threads': threads,
+        'cluster_startup_s': startup,
+        'cluster_wall_s': remote_wall,
+        'chunk_rows': chunk,
+        'chunks': tasks,
+        'speedup_vs_local_threads': local_wall / remote_wall,
+        'scheduling_overhead_per_chunk_s': overhead,
+        'overhead_tasks': tiny_tasks,
+        'row_thread_s': row_thread_s,
+        'overhead_fraction_at_chunk': overhead / (overhead + chunk * row_thread_s),
+        'identical_to_local': bool(identical),
+        'load_average_1min_before': load_before,
+        'load_average_1min_after': os.getloadavg()[0],
+    }
+
+
 def run(args: argparse.Namespace) -> int:
     """Run the benchmark and print its JSON."""
+    if args.sweep and (args.scheduler or args.cluster):
+        from hydroservo_ros.experiment.distributed import ClusterError
+
+        try:
+            print(json.dumps(cluster_sweep_benchmark(args), indent=2))
+        except (ClusterError, ValueError) as exc:
+            print(f'bench: {exc}', file=sys.stderr)
+            return 2
+        return 0
     if args.sweep:
         print(json.dumps(sweep_benchmark(args), indent=2))
         return 0

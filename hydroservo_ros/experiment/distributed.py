@@ -67,7 +67,7 @@ DEFAULT_CONNECT_TIMEOUT = 10.0
 #: core, 50 times the measured cost of scheduling a task (``bench --sweep --cluster``).
 MIN_CHUNK_TICKS = 400_000
 #: Chunks per worker thread at least, when the batch is large enough: balances the load.
-CHUNKS_PER_THREAD = 4
+CHUNKS_PER_THREAD = 8
 
 
 class ClusterError(RuntimeError):
