@@ -73,7 +73,9 @@ def test_variants_are_drawn_from_their_index():
     whole = generate(BENCH, SPECS, 12, seed=5).benches
     for start, stop in ((0, 12), (0, 1), (3, 7), (11, 12), (5, 5)):
         assert generate_range(BENCH, SPECS, 5, start, stop) == whole[start:stop]
-    source = D.BenchSource.of(generate(BENCH, SPECS, 12, seed=5))
+    lazy = generate(BENCH, SPECS, 12, seed=5, build=False)  # the client of a cluster sweep
+    assert len(lazy.benches) == 12 and lazy.benches[::-1] == whole[::-1]
+    source = D.BenchSource.of(lazy)
     assert len(source) == 13
     assert source.benches(0, 3) == [BENCH] + whole[:2]
     assert source.benches(4, 13) == whole[3:]
@@ -161,6 +163,8 @@ def test_sweep_command_against_a_running_scheduler(cluster, tmp_path, capsys):
     docs = [json.loads((tmp_path / d / 'sweep.json').read_text()) for d in ('local', 'dask')]
     for key in ('metrics', 'nominal', 'summary', 'worst', 'factors'):
         assert docs[0][key] == docs[1][key], key
+    worst = [(tmp_path / d / 'worst_linear.yaml').read_text() for d in ('local', 'dask')]
+    assert worst[0] == worst[1]
 
 
 def test_worker_with_another_version_is_refused(cluster):

@@ -63,9 +63,11 @@ import numpy as np
 
 #: Seconds to wait for the scheduler (and, for --cluster, the workers) before giving up.
 DEFAULT_CONNECT_TIMEOUT = 10.0
-#: Smallest chunk, in simulated control ticks (rows x ticks per row): about 0.3 s of one
-#: core, 50 times the measured cost of scheduling a task (``bench --sweep --cluster``).
-MIN_CHUNK_TICKS = 400_000
+#: Smallest chunk, in simulated control ticks (rows x ticks per row): 50 rows of 20 s, about
+#: 0.65 s of one idle core. ``bench --sweep --cluster local:2`` measured 0.53 s of worker time
+#: per chunk of scheduling overhead on this 2-core machine at a load average of 12-23, where
+#: a 20 s row took 0.40 s: 1.3 rows, so 50-row chunks keep it under 3 %.
+MIN_CHUNK_TICKS = 1_000_000
 #: Chunks per worker thread at least, when the batch is large enough: balances the load.
 CHUNKS_PER_THREAD = 8
 

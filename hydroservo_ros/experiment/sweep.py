@@ -527,12 +527,14 @@ def run(args: argparse.Namespace) -> int:
         bench = load_bench(args.bench)
         profile = profile_from_args(args)
         specs = uncertainty_specs(args)
-        variants = generate(bench, specs, args.n, args.seed, args.axis)
+        executor = executor_from_args(args)
+        # On a cluster the workers build (and check) the variants: the client only draws.
+        variants = generate(bench, specs, args.n, args.seed, args.axis,
+                            build=executor is None)
         names = list(dict.fromkeys(args.controller))
         controllers = {n: build_controller(n, bench, args.axis, controller_config(args, n),
                                            args.period) for n in names}
         t_start = window_start(args, profile)
-        executor = executor_from_args(args)
         with executor or contextlib.nullcontext():
             progress = Progress((args.n + 1) * len(names), 'sweep', not args.no_progress)
             try:

@@ -58,6 +58,7 @@ replays bit-identically.
 
 from __future__ import annotations
 
+from collections import abc
 import dataclasses
 from dataclasses import dataclass
 import math
@@ -293,8 +294,34 @@ def draw_units(spec_name: str, seed: int, n: int, start: int = 0) -> np.ndarray:
     return rng.random(n)
 
 
+class LazyBenches(abc.Sequence):
+    """The benches of drawn values, each built (and validated) when first read.
+
+    For a distributed sweep, whose workers build their own variants: the client reads only
+    the few it writes out (the worst ones), not all n.
+    """
+
+    def __init__(self, base: BenchParams, values: dict[str, np.ndarray], n: int) -> None:
+        self._base, self._values, self._n = base, values, n
+        self._built: dict[int, BenchParams] = {}
+
+    def __len__(self) -> int:
+        """Return the number of variants."""
+        return self._n
+
+    def __getitem__(self, i):
+        """Return variant ``i`` (a list for a slice)."""
+        if isinstance(i, slice):
+            return [self[k] for k in range(*i.indices(self._n))]
+        k = range(self._n)[i]
+        if k not in self._built:
+            self._built[k] = _build(self._base, {f: v[k:k + 1] for f, v in
+                                                 self._values.items()}, k, 1)[0]
+        return self._built[k]
+
+
 def generate(base: BenchParams, specs: Sequence[UncertainSpec], n: int, seed: int = 0,
-             axis: str = 'compression') -> VariantSet:
+             axis: str = 'compression', build: bool = True) -> VariantSet:
     """Draw ``n`` bench variants of ``base``.
 
     Args:
@@ -303,6 +330,8 @@ def generate(base: BenchParams, specs: Sequence[UncertainSpec], n: int, seed: in
         n: Number of variants (>= 1).
         seed: Seed of the draws (>= 0).
         axis: Swept axis (recorded; the specifications already name absolute fields).
+        build: False: draw the values only; the benches are a :class:`LazyBenches`, each
+            built and checked when read (a distributed sweep's workers check theirs).
 
     Raises:
         ParameterError: a variant breaks a cross-field constraint (it is rejected), or bad n.
@@ -310,7 +339,7 @@ def generate(base: BenchParams, specs: Sequence[UncertainSpec], n: int, seed: in
     if n < 1:
         raise ParameterError(f'number of variants n = {n!r} must be at least 1')
     factors, values, clipped = _draw(base, specs, seed, 0, n)
-    benches = _build(base, values, 0, n)
+    benches = _build(base, values, 0, n) if build else LazyBenches(base, values, n)
     return VariantSet(base, axis, list(specs), int(seed), factors, benches, values, clipped)
 
 
