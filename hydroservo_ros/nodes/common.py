@@ -427,8 +427,11 @@ class _StopFlag:
         for signum in (signal.SIGINT, signal.SIGTERM):
             self._previous[signum] = signal.signal(signum, self._handle)
 
-    def restore(self) -> None:
+    def restore(self, exiting: bool = False) -> None:
+        """Put the previous handlers back; ``exiting``: ignore SIGINT instead (see run())."""
         for signum, handler in self._previous.items():
+            if exiting and signum == signal.SIGINT:
+                handler = signal.SIG_IGN
             signal.signal(signum, handler)
         self._previous.clear()
 
@@ -484,5 +487,9 @@ def run(factory: Callable[[], BenchNode], name: str, args: list[str] | None = No
                 node.get_logger().error(f'shutdown work failed: {exc!r}')
             node.destroy_node()
         rclpy.try_shutdown()
-        stop.restore()
+        # As the process's main (args None: console script, ros2 run, launch) only the exit
+        # follows, which takes seconds in Fast DDS' atexit teardown on a loaded machine. Python's
+        # default SIGINT handler would turn the second Ctrl-C (the terminal's and launch's
+        # SIGINT) into a KeyboardInterrupt traceback at interpreter exit, or exit code -2.
+        stop.restore(exiting=args is None)
     return code

@@ -1,0 +1,47 @@
+# Copyright 2026 hydroservo_ros contributors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""Real rclpy: a node process stopped by repeated SIGINTs exits 0, without a traceback.
+
+Ctrl-C in a terminal running ``ros2 launch`` reaches every node, and launch then sends each
+node a SIGINT of its own: a node gets two or more. A SIGINT that arrives while the process is
+exiting (Fast DDS' teardown at exit takes seconds on a loaded machine) used to hit Python's
+default handler, which printed a ``KeyboardInterrupt`` traceback or killed the process with
+exit code -2, and launch reported the node as failed.
+"""
+
+import signal
+import time
+
+import pytest
+
+pytest.importorskip('rclpy', reason='needs real rclpy (ros-jazzy-rclpy)')
+
+
+def test_repeated_sigint_exits_cleanly(processes):
+    node = processes(['reference', '--ros-args', '-p', 'rate:=50.0'])
+    assert node.wait_for_output('sine reference on', timeout=60.0), node.output()
+    time.sleep(0.5)
+    deadline = time.monotonic() + 60.0
+    signals = 0
+    while node.proc.poll() is None and time.monotonic() < deadline:
+        node.send_signal(signal.SIGINT, group=False)   # as the terminal, then launch, ...
+        signals += 1
+        time.sleep(0.05)
+    code = node.proc.wait(timeout=5.0)
+    out = node.output()
+    # The spin loop notices a stop request within 0.1 s, so a second SIGINT always came.
+    assert signals >= 2, f'the node exited after the first SIGINT already: {out}'
+    assert code == 0, f'exit code {code} after {signals} SIGINTs:\n{out}'
+    assert 'Traceback' not in out and 'KeyboardInterrupt' not in out, out
