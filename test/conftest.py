@@ -132,8 +132,12 @@ def ros_package(tmp_path_factory: pytest.TempPathFactory) -> str:
     (index / 'hydroservo_ros').write_text('')
     share = prefix / 'share' / 'hydroservo_ros'
     share.mkdir()
-    for name in ('package.xml', 'config', 'launch'):
+    for name in ('package.xml', 'config'):
         (share / name).symlink_to(root / name)
+    # ros2 launch finds launch files with os.walk, which does not enter a linked directory.
+    (share / 'launch').mkdir()
+    for path in (root / 'launch').glob('*.py'):
+        (share / 'launch' / path.name).symlink_to(path)
     lib = prefix / 'lib' / 'hydroservo_ros'
     lib.mkdir(parents=True)
     for script in (root / 'scripts').iterdir():
