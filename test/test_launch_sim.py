@@ -14,143 +14,82 @@
 
 """Real ROS 2 Jazzy: sim.launch.py in closed loop, recorded, compared with the lockstep run.
 
-launch_testing starts ``sim.launch.py controller:=smc variant:=sigmoid profile:=sine
-record:=true`` (the rosbags recorder node), lets it run for the 10 s of the lockstep run plus
-a margin, then shuts it down (SIGINT, as ``ros2 launch`` does). After shutdown: every process
-exited with code 0 (the Jazzy shutdown idiom) and the bag's max |e| over the 10 s after the
-reference started is within a factor of 2 of the lockstep result
-(:func:`hydroservo_ros.experiment.runner.run_axis`, same controller, profile and period).
-Skipped where rclpy is missing or is the test double, or without launch_testing. DDS
-traffic stays on the machine, in a domain of its own.
-"""
+For each controller (linear, smc with its default variant sigmoid) on each axis,
+``ros2 launch hydroservo_ros sim.launch.py controller:=C axis:=A profile:=sine record:=true``
+runs as a real process (the package found through the ``ros_package`` fixture), with the
+parameter set of :func:`launch_runs.write_config` (``config_dir:=``): the bench at 50 Hz.
+After the sine has run for ``SINE`` seconds the test presses Ctrl-C (SIGINT to the process
+group). Then: ros2 launch exits 0, it reports a clean exit (code 0) of each of its four
+processes, nothing printed a traceback, the bag records the controller and the control period
+of the run, and its tracking matches the in-process lockstep run of the same configuration
+(:func:`hydroservo_ros.experiment.runner.run_axis`, same law file, profile and period).
 
-import dataclasses
-import os
-from pathlib import Path
-import tempfile
-import time
-import unittest
+Why 50 Hz, not the bench's 1 kHz: with rclpy's SingleThreadedExecutor the 1 kHz graph is
+irregular on a 2-core machine (200-480 Hz achieved, stalls of seconds while other jobs run)
+and is no replica of the 1 kHz lockstep run (smc sigmoid goes unstable). At 50 Hz the graph
+mostly keeps its rate; the lockstep run at a 20 ms period tracks the sine almost as well as at 1 ms
+(max |e| smc 5.2 mm against 4.4 mm, linear 12.9 mm either way).
+
+Tolerance, from 12 runs (3 per configuration) measured while other jobs loaded the machine
+(load average 8-21 on 2 cores): graph/lockstep of max |e| 1.3-3.4, of the RMS error 1.1-3.3.
+The differences are the graph's nature plus the load: the reference arrives by its own 100 Hz
+timer (up to 10 ms old, 0.6 mm at the sine's speed); a command acts from the plant tick after
+its arrival, a period late when the loaded machine delays it by more than 20 ms; a stalled
+plant tick integrates the missed periods with the held command (87-92 % of the samples came).
+With 100 Hz on a quieter machine the ratio was 1.15 (4.28 mm against 3.71 mm, smc). So:
+max |e| and RMS error within 1/1.5 and 4 times the lockstep value, the samples at the
+configured period (median interval) with at least half of them present, and the measured
+position spanning at least 80 % of the reference's span. An unstable loop (the 1 kHz smc:
+x35), no control (x4.6 RMS for linear, x12 for smc, span 0), a law or rate that ignores the
+parameter files fail. Skipped where rclpy, launch, launch_ros or ros2cli are missing.
+"""
 
 import pytest
 
-rclpy = pytest.importorskip('rclpy')
-if 'rclpy_double' in (getattr(rclpy, '__file__', '') or ''):
-    pytest.skip('needs a real ROS 2 install (rclpy is the test double)', allow_module_level=True)
-launch_testing = pytest.importorskip('launch_testing')
-pytest.importorskip('launch_ros')
+pytest.importorskip('rclpy', reason='needs real rclpy (ros-jazzy-rclpy)')
+pytest.importorskip('launch', reason='needs launch (../shared/ros2-jazzy/install.sh)')
+pytest.importorskip('launch_ros', reason='needs launch_ros (../shared/ros2-jazzy/install.sh)')
 
-from ament_index_python.packages import get_package_share_directory  # noqa: E402, I100
-from hydroservo_ros.control.registry import make_controller  # noqa: E402
-from hydroservo_ros.experiment.bag import read_bag  # noqa: E402
-from hydroservo_ros.experiment.profiles import ProfileParams  # noqa: E402
-from hydroservo_ros.experiment.runner import run_axis  # noqa: E402
-from hydroservo_ros.model.parameters import load_bench  # noqa: E402
-from hydroservo_ros.params import from_mapping, read_ros_params  # noqa: E402
-from launch import LaunchDescription  # noqa: E402
-from launch.actions import IncludeLaunchDescription, SetEnvironmentVariable  # noqa: E402
-from launch.launch_description_sources import PythonLaunchDescriptionSource  # noqa: E402
-import launch_testing.actions  # noqa: E402
-import launch_testing.asserts  # noqa: E402
-import launch_testing.markers  # noqa: E402
-import numpy as np  # noqa: E402
+import time  # noqa: E402, I100
 
-AXIS = 'compression'
-CONTROLLER = 'smc_ff_sigmoid'  # the catalog name of smc with variant sigmoid
-DURATION = 10.0                # s of the lockstep run, and of the compared bag window
-SKIP_START = 0.2               # s after the first reference sample (node recovery_time 0.1 s)
-RATIO = 2.0
-# Not created at import (collection alone must leave nothing behind); the recorder makes it.
-BAG = Path(tempfile.gettempdir()) / f'hydroservo_launch_test_{os.getpid()}' / 'bag'
-DOMAIN_ID = str(50 + os.getpid() % 50)
+from launch_runs import (CATALOG, check_clean_exits, compare_with_lockstep,  # noqa: E402
+                         LaunchRun, write_config)
+
+RATE = 50.0             # Hz: plant samples, control period 1 / RATE
+REFERENCE_RATE = 100.0  # Hz
+STALE_TIMEOUT = 0.2     # s, 10 periods: a short stall of the loaded machine is no fault
+SINE = 5.0              # s of the sine compared (one period of the 0.2 Hz sine)
+START_DELAY = 1.0       # s, profile.start_delay of config/reference.yaml
+MAX_RATIO = (1 / 1.5, 4.0)
+RMS_RATIO = (1 / 1.5, 4.0)
 
 
-@pytest.mark.launch_test
-@launch_testing.markers.keep_alive
-def generate_test_description():
-    """Launch the simulated bench with the smc/sigmoid controller on the sine, recorded."""
-    share = get_package_share_directory('hydroservo_ros')
-    sim = IncludeLaunchDescription(
-        PythonLaunchDescriptionSource(os.path.join(share, 'launch', 'sim.launch.py')),
-        launch_arguments={'controller': 'smc', 'variant': 'sigmoid', 'axis': AXIS,
-                          'profile': 'sine', 'record': 'true', 'recorder': 'node',
-                          'bag': str(BAG)}.items())
-    return LaunchDescription([
-        SetEnvironmentVariable('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST'),
-        SetEnvironmentVariable('ROS_DOMAIN_ID', DOMAIN_ID),
-        # launch_testing's proc_output matches stdout only; rcutils logs to stderr by default.
-        SetEnvironmentVariable('RCUTILS_LOGGING_USE_STDOUT', '1'),
-        SetEnvironmentVariable('RCUTILS_LOGGING_BUFFERED_STREAM', '0'),
-        sim,
-        launch_testing.actions.ReadyToTest(),
-    ])
+@pytest.mark.parametrize('axis', ['compression', 'traction'])
+@pytest.mark.parametrize('controller', ['linear', 'smc'])
+def test_sim_launch_tracks_like_lockstep(ros_package, ros2_cli, processes, tmp_path,
+                                         controller, axis):
+    config = write_config(tmp_path / 'config', RATE, REFERENCE_RATE, STALE_TIMEOUT)
+    bag = tmp_path / 'bag'
+    run = LaunchRun(processes, 'sim.launch.py', {
+        'controller': controller, 'axis': axis, 'profile': 'sine', 'record': 'true',
+        'recorder': 'node', 'bag': str(bag), 'config_dir': str(config)})
+    # Printed once the reference and the sensors are fresh; the first start of a process
+    # may compile the numba kernels (a minute on a loaded machine).
+    run.wait_for('control resumed', timeout=240.0)
+    time.sleep(START_DELAY + SINE + 1.0)
+    code = run.stop()
+    output = run.output()
+    assert code == 0, f'ros2 launch exited with {code}\n{output[-4000:]}'
+    check_clean_exits(output, {'recorder', 'plant_sim', 'reference',
+                               f'{controller}_controller'})
 
-
-class TestClosedLoopRuns(unittest.TestCase):
-    """While the launch runs."""
-
-    def test_run_for_the_lockstep_duration(self, proc_output):
-        # The controller logs this once the reference and the sensors are fresh (stdout, see
-        # RCUTILS_LOGGING_USE_STDOUT above); the first start may compile the numba kernels.
-        proc_output.assertWaitFor('control resumed', timeout=120.0)
-        time.sleep(DURATION + 1.0)
-
-
-@launch_testing.post_shutdown_test()
-class TestAfterShutdown(unittest.TestCase):
-    """After the launch was shut down (SIGINT to every process)."""
-
-    def test_exit_codes(self, proc_info):
-        launch_testing.asserts.assertExitCodes(proc_info)
-
-    def test_max_error_within_2x_of_lockstep(self):
-        share = Path(get_package_share_directory('hydroservo_ros'))
-        bench = load_bench(share / 'config' / 'bench.yaml')
-        profile = dataclasses.replace(_reference_profile(share / 'config' / 'reference.yaml'),
-                                      kind='sine')
-        controller = make_controller(CONTROLLER, bench, AXIS, None, 1e-3)
-        lockstep = run_axis(bench, AXIS, controller, profile, DURATION, 1e-3)
-        expected = _max_abs_error(lockstep, SKIP_START, DURATION)
-
-        record = read_bag(BAG)
-        self.assertIn(AXIS, record.axes, f'no {AXIS} position in {BAG}')
-        rec = record.axes[AXIS]
-        finite = np.flatnonzero(np.isfinite(rec.reference_position))
-        self.assertTrue(finite.size, 'no reference recorded')
-        t_ref = float(rec.t[finite[0]])
-        self.assertGreaterEqual(float(rec.t[-1]) - t_ref, DURATION - 0.5,
-                                'the recording is shorter than the lockstep run')
-        shifted = dataclasses.replace(rec, t=np.asarray(rec.t) - t_ref)
-        measured = _max_abs_error(shifted, SKIP_START, DURATION)
-        self.assertTrue(np.isfinite(measured))
-        self.assertLessEqual(measured, RATIO * expected,
-                             f'max |e| {measured:.4g} m with ROS, {expected:.4g} m lockstep')
-        self.assertGreaterEqual(measured, expected / RATIO,
-                                f'max |e| {measured:.4g} m with ROS, {expected:.4g} m lockstep')
-
-
-def _reference_profile(path: Path) -> ProfileParams:
-    """Return the profile of the reference node's parameter file (profile.* keys)."""
-    return from_mapping(ProfileParams, read_ros_params(path, 'reference').get('profile', {}))
-
-
-def _window(rec, t_start: float, t_end: float):
-    """Return ``rec`` restricted to t_start <= t < t_end."""
-    t = np.asarray(rec.t)
-    sel = (t >= t_start) & (t < t_end)
-    return dataclasses.replace(
-        rec, t=t[sel], state=np.asarray(rec.state)[sel],
-        measurement=np.asarray(rec.measurement)[sel],
-        reference_position=np.asarray(rec.reference_position)[sel],
-        reference_velocity=np.asarray(rec.reference_velocity)[sel],
-        command=np.asarray(rec.command)[sel], fault=np.asarray(rec.fault)[sel])
-
-
-def _max_abs_error(rec, t_start: float, t_end: float) -> float:
-    """Return max |e| over [t_start, t_end) (analysis.metrics when present)."""
-    window = _window(rec, t_start, t_end)
-    try:
-        from hydroservo_ros.analysis.metrics import axis_metrics
-    except ImportError:
-        e = np.asarray(window.error)
-        return float(np.max(np.abs(e[np.isfinite(e)])))
-    return float(axis_metrics(window, t_start)['max_abs_error_m'])
+    cmp = compare_with_lockstep(bag, config, controller, axis, 1.0 / RATE, SINE)
+    print(f'\n{controller} on {axis}: {cmp.summary()}')
+    assert cmp.controller == CATALOG[controller]
+    assert cmp.control_period == pytest.approx(1.0 / RATE)
+    assert cmp.reference_amplitude == pytest.approx(0.05, abs=1e-3)
+    assert cmp.median_interval == pytest.approx(1.0 / RATE, rel=0.05), cmp.summary()
+    assert cmp.samples >= 0.5 * cmp.expected_samples, cmp.summary()
+    assert cmp.position_span >= 0.8, cmp.summary()
+    for key, (low, high) in (('max_abs_error_m', MAX_RATIO), ('rms_error_m', RMS_RATIO)):
+        assert low <= cmp.ratio(key) <= high, f'{key}: {cmp.summary()}'

@@ -1,0 +1,232 @@
+# Copyright 2026 hydroservo_ros contributors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""Helpers of the launch tests: a parameter set at a chosen rate, ros2 launch runs, lockstep.
+
+:func:`write_config` copies config/ into a directory with the sample rate of plant_sim, the
+rate of the reference and the control period of both controllers set to one chosen rate
+(``config_dir:=`` of the launch files). :class:`LaunchRun` runs ``ros2 launch`` as a real
+process in its own session, stops it with SIGINT to its process group (Ctrl-C in a terminal:
+every node gets the terminal's SIGINT and launch's own) and parses launch's report of every
+process' exit. :func:`compare_with_lockstep` reads the recorded bag and runs the in-process
+lockstep experiment of the same configuration.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+import re
+import shutil
+import signal
+import time
+from typing import Any, Callable
+
+from hydroservo_ros.analysis.metrics import axis_metrics
+from hydroservo_ros.control.registry import make_controller
+from hydroservo_ros.experiment.bag import read_bag
+from hydroservo_ros.experiment.profiles import ProfileParams
+from hydroservo_ros.experiment.runner import run_axis
+from hydroservo_ros.model.parameters import load_bench
+from hydroservo_ros.params import from_mapping, read_ros_params
+import numpy as np
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+#: launch node name -> catalog name of its law (smc: the launch default variant sigmoid).
+CATALOG = {'linear': 'linear', 'smc': 'smc_ff_sigmoid'}
+#: Node exits as ros2 launch reports them.
+_STARTED = re.compile(r'\[INFO\] \[([\w.-]+)-\d+\]: process started with pid')
+_CLEAN = re.compile(r'\[INFO\] \[([\w.-]+)-\d+\]: process has finished cleanly')
+_DIED = re.compile(r'\[ERROR\] \[([\w.-]+)-\d+\]: process has died \[pid \d+, exit code (-?\d+)')
+
+
+def _edit(path: Path, node: str, change: Callable[[dict], None]) -> None:
+    doc = yaml.safe_load(path.read_text())
+    change(doc[node]['ros__parameters'])
+    # safe_dump writes every float with a '.' and a signed exponent, as rcl and load_bench need
+    path.write_text(yaml.safe_dump(doc, sort_keys=False))
+
+
+def write_config(directory: Path, rate: float, reference_rate: float,
+                 stale_timeout: float) -> Path:
+    """Copy config/ to ``directory`` with the bench running at ``rate`` [Hz].
+
+    plant_sim samples and publishes at ``rate`` (bench ``simulation.sensor_rate``), both
+    controllers are discretized with ``control_period = 1 / rate`` and consider an input
+    stale after ``stale_timeout`` [s], the reference publishes at ``reference_rate``.
+    """
+    shutil.copytree(ROOT / 'config', directory)
+    _edit(directory / 'bench.yaml', 'plant_sim',
+          lambda p: p['simulation'].update(sensor_rate=float(rate)))
+    _edit(directory / 'reference.yaml', 'reference',
+          lambda p: p.update(rate=float(reference_rate)))
+    for node in ('linear_controller', 'smc_controller'):
+        _edit(directory / f'{node}.yaml', node,
+              lambda p: p.update(control_period=1.0 / rate, stale_timeout=float(stale_timeout)))
+    return directory
+
+
+def node_exits(output: str) -> tuple[set[str], set[str], dict[str, int]]:
+    """Return the processes ros2 launch started, those that finished cleanly, and the others.
+
+    The third item maps each process that died to its exit code.
+    """
+    started = set(_STARTED.findall(output))
+    clean = set(_CLEAN.findall(output))
+    died = {name: int(code) for name, code in _DIED.findall(output)}
+    return started, clean, died
+
+
+def check_clean_exits(output: str, expected: set[str]) -> None:
+    """Assert that ros2 launch started ``expected`` and each finished with 0, no traceback."""
+    started, clean, died = node_exits(output)
+    assert expected <= started, f'not started: {sorted(expected - started)}\n{output[-4000:]}'
+    assert not died, f'processes died (exit codes): {died}\n{output[-4000:]}'
+    assert clean == started, (f'no clean exit reported for {sorted(started - clean)}\n'
+                              f'{output[-4000:]}')
+    for marker in ('Traceback (most recent call last)', 'Exception ignored in'):
+        assert marker not in output, f'a process printed a traceback:\n{output}'
+
+
+class LaunchRun:
+    """``ros2 launch hydroservo_ros FILE ARGS`` as a process of the ``processes`` fixture.
+
+    Args:
+        start: The ``processes`` fixture.
+        launch_file: sim.launch.py or rig.launch.py.
+        arguments: Launch arguments (name -> value).
+        prefix: Command put before ``ros2`` (e.g. ``ip netns exec NAME``).
+    """
+
+    #: Seconds launch waits after its SIGINT before it escalates to SIGTERM (launch's
+    #: ``sigterm_timeout``, default 5). Fast DDS' teardown at process exit alone takes 2-5 s
+    #: when other jobs load the two cores (measured), which is not a failure of the node.
+    SIGTERM_TIMEOUT = 30
+
+    def __init__(self, start: Any, launch_file: str, arguments: dict[str, str],
+                 prefix: tuple[str, ...] = ()) -> None:
+        from ros_harness import BIN
+        args = [f'{k}:={v}' for k, v in arguments.items()]
+        args.append(f'sigterm_timeout:={self.SIGTERM_TIMEOUT}')
+        self.proc = start([*prefix, str(BIN / 'ros2'), 'launch', 'hydroservo_ros', launch_file,
+                           *args])
+        self.started_at = time.monotonic()
+
+    def output(self) -> str:
+        """Return everything ros2 launch and its nodes printed so far."""
+        return self.proc.output()
+
+    def wait_for(self, text: str, timeout: float) -> None:
+        """Wait until ``text`` was printed; fail with the output otherwise."""
+        assert self.proc.wait_for_output(text, timeout), (
+            f'{text!r} not printed within {timeout:g} s\n{self.output()[-4000:]}')
+
+    def stop(self, timeout: float = 120.0) -> int:
+        """Ctrl-C: SIGINT to the process group; return ros2 launch's exit code."""
+        return self.proc.stop(signal.SIGINT, timeout=timeout)
+
+
+@dataclasses.dataclass
+class Comparison:
+    """Tracking of the recorded graph run and of the lockstep run, over the same window."""
+
+    graph: dict[str, float]
+    lockstep: dict[str, float]
+    samples: int           # position samples of the graph in the window
+    expected_samples: int  # window length times the sample rate
+    largest_gap: float     # largest interval between position samples in the window [s]
+    median_interval: float  # median interval between position samples in the window [s]
+    controller: str        # controller name recorded in the bag
+    control_period: float  # control period recorded in the bag [s]
+    reference_amplitude: float  # max |reference - offset| of the graph in the window [m]
+    position_span: float   # peak-to-peak measured position / peak-to-peak reference, graph
+
+    def ratio(self, key: str) -> float:
+        """Return graph / lockstep of metric ``key``."""
+        return self.graph[key] / self.lockstep[key]
+
+    def summary(self) -> str:
+        """Return one line with the numbers."""
+        g, k = self.graph, self.lockstep
+        return (f'max|e| {g["max_abs_error_m"] * 1e3:.3f} mm (lockstep '
+                f'{k["max_abs_error_m"] * 1e3:.3f}, x{self.ratio("max_abs_error_m"):.2f}), '
+                f'rms {g["rms_error_m"] * 1e3:.3f} mm (lockstep {k["rms_error_m"] * 1e3:.3f}, '
+                f'x{self.ratio("rms_error_m"):.2f}), {self.samples}/{self.expected_samples} '
+                f'samples, median interval {self.median_interval * 1e3:.1f} ms, largest gap '
+                f'{self.largest_gap * 1e3:.0f} ms, position span {self.position_span:.2f} of '
+                'the reference span')
+
+
+def _window(rec: Any, t_start: float, t_end: float) -> Any:
+    """Return AxisRecord ``rec`` restricted to t_start <= t < t_end."""
+    t = np.asarray(rec.t)
+    sel = (t >= t_start) & (t < t_end)
+    return dataclasses.replace(
+        rec, t=t[sel], state=np.asarray(rec.state)[sel],
+        measurement=np.asarray(rec.measurement)[sel],
+        reference_position=np.asarray(rec.reference_position)[sel],
+        reference_velocity=np.asarray(rec.reference_velocity)[sel],
+        command=np.asarray(rec.command)[sel], fault=np.asarray(rec.fault)[sel])
+
+
+def compare_with_lockstep(bag: Path, config: Path, controller: str, axis: str,
+                          period: float, duration: float) -> Comparison:
+    """Compare the bag's tracking with the lockstep run of the same configuration.
+
+    The window is the first ``duration`` seconds of the profile after its start delay, the
+    part where the reference moves: in the bag it starts at the first reference sample that
+    left the profile's offset (the graph's profile time starts when the reference node sees
+    the plant, so the hold before differs from run to run), in the lockstep run at
+    ``start_delay``.
+
+    Args:
+        bag: The recorded bag.
+        config: The parameter directory the launch used.
+        controller: ``linear`` or ``smc`` (the launch argument).
+        axis: The axis.
+        period: The control period [s].
+        duration: Window length [s].
+    """
+    bench = load_bench(config / 'bench.yaml')
+    profile = from_mapping(ProfileParams,
+                           read_ros_params(config / 'reference.yaml', 'reference')['profile'])
+    law = make_controller(CATALOG[controller], bench, axis,
+                          config / f'{controller}_controller.yaml', period)
+    t0 = profile.start_delay
+    lockstep = run_axis(bench, axis, law, profile, t0 + duration + 2 * period, period)
+    expected = axis_metrics(_window(lockstep, t0, t0 + duration), t0)
+
+    record = read_bag(bag)
+    assert axis in record.axes, f'no /{axis}/position in {bag}: {sorted(record.axes)}'
+    rec = record.axes[axis]
+    t, r = np.asarray(rec.t), np.asarray(rec.reference_position)
+    moving = np.flatnonzero(np.isfinite(r) & (np.abs(r - profile.offset) > 1e-9))
+    assert moving.size, f'the reference never left its offset {profile.offset} m in {bag}'
+    t_move = float(t[moving[0]])
+    assert t[-1] - t_move >= duration, (
+        f'the bag holds {t[-1] - t_move:.2f} s after the profile started, {duration} s needed')
+    shifted = _window(dataclasses.replace(rec, t=t - t_move + t0), t0, t0 + duration)
+    measured = axis_metrics(shifted, t0)
+    gaps = np.diff(shifted.t)
+    return Comparison(
+        graph=measured, lockstep=expected, samples=int(shifted.t.size),
+        expected_samples=int(round(duration / period)),
+        largest_gap=float(gaps.max()) if gaps.size else float('nan'),
+        median_interval=float(np.median(gaps)) if gaps.size else float('nan'),
+        controller=rec.controller, control_period=record.control_period,
+        reference_amplitude=float(np.nanmax(np.abs(shifted.reference_position
+                                                   - profile.offset))),
+        position_span=float(np.ptp(shifted.position) / (
+            np.nanmax(shifted.reference_position) - np.nanmin(shifted.reference_position))))
