@@ -30,6 +30,7 @@ from pathlib import Path
 import re
 import shutil
 import signal
+import subprocess
 import time
 from typing import Any, Callable
 
@@ -118,6 +119,8 @@ class LaunchRun:
     def __init__(self, start: Any, launch_file: str, arguments: dict[str, str],
                  prefix: tuple[str, ...] = ()) -> None:
         from ros_harness import BIN
+        self.prefix = tuple(prefix)
+        self._arguments = dict(arguments)
         args = [f'{k}:={v}' for k, v in arguments.items()]
         args.append(f'sigterm_timeout:={self.SIGTERM_TIMEOUT}')
         self.proc = start([*prefix, str(BIN / 'ros2'), 'launch', 'hydroservo_ros', launch_file,
@@ -132,6 +135,32 @@ class LaunchRun:
         """Wait until ``text`` was printed; fail with the output otherwise."""
         assert self.proc.wait_for_output(text, timeout), (
             f'{text!r} not printed within {timeout:g} s\n{self.output()[-4000:]}')
+
+    def set_parameter(self, node: str, name: str, value: str, attempts: int = 3) -> None:
+        """``ros2 param set`` (no daemon, with the run's prefix); fail unless it succeeded."""
+        from ros_harness import BIN
+        cmd = [*self.prefix, str(BIN / 'ros2'), 'param', 'set', '--no-daemon', '--timeout',
+               '30', node, name, value]
+        for _ in range(attempts):   # its service wait is 5 s: short on a loaded machine
+            res = subprocess.run(cmd, capture_output=True, text=True, timeout=120,
+                                 stdin=subprocess.DEVNULL)
+            if 'Set parameter successful' in res.stdout:
+                return
+        raise AssertionError(f'{" ".join(cmd)}: {res.stdout} {res.stderr}')
+
+    def restart_profile(self) -> float:
+        """Restart the reference's profile now; return the wall-clock time it was at rest.
+
+        The reference starts its profile at the first position sample, which may come long
+        before the controller has loaded (compiled) its law. So once control has resumed the
+        test sets ``profile.kind`` to hold and back (``restart_on_change``: the profile time
+        starts again, its start delay included), as a user would with ``ros2 param set``.
+        """
+        kind = self._arguments.get('profile', 'sine')
+        self.set_parameter('/reference', 'profile.kind', 'hold')
+        at_rest = time.time()
+        self.set_parameter('/reference', 'profile.kind', kind)
+        return at_rest
 
     def stop(self, timeout: float = 120.0) -> int:
         """Ctrl-C: SIGINT to the process group; return ros2 launch's exit code."""
@@ -182,14 +211,13 @@ def _window(rec: Any, t_start: float, t_end: float) -> Any:
 
 
 def compare_with_lockstep(bag: Path, config: Path, controller: str, axis: str,
-                          period: float, duration: float) -> Comparison:
+                          period: float, duration: float, after: float) -> Comparison:
     """Compare the bag's tracking with the lockstep run of the same configuration.
 
     The window is the first ``duration`` seconds of the profile after its start delay, the
-    part where the reference moves: in the bag it starts at the first reference sample that
-    left the profile's offset (the graph's profile time starts when the reference node sees
-    the plant, so the hold before differs from run to run), in the lockstep run at
-    ``start_delay``.
+    part where the reference moves: in the bag it starts at the first reference sample after
+    ``after`` that left the profile's offset (see :meth:`LaunchRun.restart_profile`), in the
+    lockstep run at ``start_delay``.
 
     Args:
         bag: The recorded bag.
@@ -198,6 +226,7 @@ def compare_with_lockstep(bag: Path, config: Path, controller: str, axis: str,
         axis: The axis.
         period: The control period [s].
         duration: Window length [s].
+        after: Wall-clock time [s since the epoch] at which the profile was restarted.
     """
     bench = load_bench(config / 'bench.yaml')
     profile = from_mapping(ProfileParams,
@@ -208,12 +237,13 @@ def compare_with_lockstep(bag: Path, config: Path, controller: str, axis: str,
     lockstep = run_axis(bench, axis, law, profile, t0 + duration + 2 * period, period)
     expected = axis_metrics(_window(lockstep, t0, t0 + duration), t0)
 
-    record = read_bag(bag)
+    record = read_bag(bag, relative_time=False)   # header stamps: the nodes' wall clock
     assert axis in record.axes, f'no /{axis}/position in {bag}: {sorted(record.axes)}'
     rec = record.axes[axis]
     t, r = np.asarray(rec.t), np.asarray(rec.reference_position)
-    moving = np.flatnonzero(np.isfinite(r) & (np.abs(r - profile.offset) > 1e-9))
-    assert moving.size, f'the reference never left its offset {profile.offset} m in {bag}'
+    moving = np.flatnonzero((t > after) & np.isfinite(r) & (np.abs(r - profile.offset) > 1e-9))
+    assert moving.size, (f'the reference never left its offset {profile.offset} m in {bag} '
+                         'after the profile restart')
     t_move = float(t[moving[0]])
     assert t[-1] - t_move >= duration, (
         f'the bag holds {t[-1] - t_move:.2f} s after the profile started, {duration} s needed')

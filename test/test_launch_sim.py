@@ -76,6 +76,7 @@ def test_sim_launch_tracks_like_lockstep(ros_package, ros2_cli, processes, tmp_p
     # Printed once the reference and the sensors are fresh; the first start of a process
     # may compile the numba kernels (a minute on a loaded machine).
     run.wait_for('control resumed', timeout=240.0)
+    restarted = run.restart_profile()
     time.sleep(START_DELAY + SINE + 1.0)
     code = run.stop()
     output = run.output()
@@ -83,7 +84,7 @@ def test_sim_launch_tracks_like_lockstep(ros_package, ros2_cli, processes, tmp_p
     check_clean_exits(output, {'recorder', 'plant_sim', 'reference',
                                f'{controller}_controller'})
 
-    cmp = compare_with_lockstep(bag, config, controller, axis, 1.0 / RATE, SINE)
+    cmp = compare_with_lockstep(bag, config, controller, axis, 1.0 / RATE, SINE, restarted)
     print(f'\n{controller} on {axis}: {cmp.summary()}')
     assert cmp.controller == CATALOG[controller]
     assert cmp.control_period == pytest.approx(1.0 / RATE)

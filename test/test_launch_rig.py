@@ -1,0 +1,135 @@
+# Copyright 2026 hydroservo_ros contributors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""Real ROS 2 Jazzy: rig.launch.py closing the loop through can_bridge and the rig emulator.
+
+The rig emulator (``python -m hydroservo_ros rig-emulator``) and ``ros2 launch hydroservo_ros
+rig.launch.py controller:=smc axis:=compression profile:=sine record:=true`` (can_bridge
+lifecycle node, configured and activated by the launch file, reference, smc controller,
+recorder) run in a private network namespace that this test creates, with python-can's
+``udp_multicast`` bus on the namespace's loopback: no datagram can leave the machine (see
+/work/shared/can-testing-notes.md). DDS stays inside the namespace too, over shared memory.
+The namespace is deleted in the fixture's teardown; the test skips where ``ip netns add``
+fails (needs root) or python-can's multicast extra (msgpack) is missing.
+
+The loop runs at 50 Hz as in test_launch_sim.py (the emulator's sensor frames, the
+controller's period; the bridge's command frames at 100 Hz). After Ctrl-C: ros2 launch and the
+emulator exit 0, every node reports a clean exit, nothing printed a traceback, and the
+recorded tracking is compared loosely with the lockstep run of the same law and period:
+the path has more delay than plant_sim's (the bridge publishes a sample and forwards a command
+at its next 10 ms tick, the emulator applies a command when its frame arrives) and the CAN
+signals are scaled integers. Measured under load (load average 8-20 on 2 cores): see the
+printed numbers; max |e| within 1/1.5 and 6 times the lockstep value, the position spanning at
+least 80 % of the reference's span.
+"""
+
+from pathlib import Path
+import shutil
+import subprocess
+import sys
+import time
+import uuid
+
+import pytest
+
+pytest.importorskip('rclpy', reason='needs real rclpy (ros-jazzy-rclpy)')
+pytest.importorskip('launch', reason='needs launch (../shared/ros2-jazzy/install.sh)')
+pytest.importorskip('launch_ros', reason='needs launch_ros (../shared/ros2-jazzy/install.sh)')
+
+from launch_runs import (CATALOG, check_clean_exits, compare_with_lockstep,  # noqa: E402, I100
+                         LaunchRun, write_config)
+import yaml  # noqa: E402
+
+GROUP = '239.74.163.3'      # IPv4 administratively scoped group, inside the namespace only
+RATE = 50.0                 # Hz: emulator sensor frames, control period 1 / RATE
+COMMAND_RATE = 100.0        # Hz: the bridge's tick (sensor publishing, command frames)
+SINE = 5.0                  # s of the sine compared
+START_DELAY = 1.0           # s, profile.start_delay of config/reference.yaml
+MAX_RATIO = (1 / 1.5, 6.0)
+
+
+def _run(*cmd, timeout=10.0):
+    return subprocess.run(list(cmd), capture_output=True, text=True, timeout=timeout)
+
+
+@pytest.fixture
+def netns():
+    """Create a private network namespace with multicast on loopback; delete it afterwards."""
+    pytest.importorskip('msgpack', reason='python-can[multicast] (msgpack) is not installed')
+    if shutil.which('ip') is None:
+        pytest.skip('iproute2 (ip) is not installed')
+    name = f'hs-launch-{uuid.uuid4().hex[:8]}'
+    try:
+        added = _run('ip', 'netns', 'add', name)
+    except (OSError, subprocess.TimeoutExpired) as exc:
+        pytest.skip(f'ip netns add failed: {exc}')
+    if added.returncode != 0:
+        pytest.skip(f'ip netns add failed (needs root): {added.stderr.strip()}')
+    try:
+        for cmd in (('ip', 'link', 'set', 'lo', 'up'),
+                    ('ip', 'link', 'set', 'lo', 'multicast', 'on'),
+                    ('ip', 'route', 'add', '224.0.0.0/4', 'dev', 'lo')):
+            res = _run('ip', 'netns', 'exec', name, *cmd)
+            if res.returncode != 0:
+                pytest.skip(f'cannot set up namespace {name}: {" ".join(cmd)}: '
+                            f'{res.stderr.strip()}')
+        yield name
+    finally:
+        _run('ip', 'netns', 'del', name)
+
+
+def _bridge_config(config: Path) -> Path:
+    """Point can_bridge.yaml of ``config`` at the multicast bus, at the test's rates."""
+    path = config / 'can_bridge.yaml'
+    doc = yaml.safe_load(path.read_text())
+    bridge = doc['can_bridge']['ros__parameters']
+    bridge.update(interface='udp_multicast', channel=GROUP, command_rate_hz=COMMAND_RATE,
+                  command_timeout=0.2, sensor_timeout=0.3)
+    doc['rig_emulator']['ros__parameters'].update(sensor_rate_hz=RATE, command_timeout=0.3)
+    path.write_text(yaml.safe_dump(doc, sort_keys=False))
+    return path
+
+
+def test_rig_launch_closes_the_loop_over_can(ros_package, ros2_cli, processes, tmp_path, netns):
+    config = write_config(tmp_path / 'config', RATE, 100.0, 0.2)
+    bridge_params = _bridge_config(config)
+    prefix = ('ip', 'netns', 'exec', netns)
+    rig = processes([*prefix, sys.executable, '-m', 'hydroservo_ros', 'rig-emulator',
+                     '--config', str(bridge_params), '--bench', str(config / 'bench.yaml')])
+    assert rig.wait_for_output('rig-emulator on', timeout=120.0), rig.output()
+    bag = tmp_path / 'bag'
+    run = LaunchRun(processes, 'rig.launch.py', {
+        'controller': 'smc', 'axis': 'compression', 'profile': 'sine', 'record': 'true',
+        'recorder': 'node', 'bag': str(bag), 'config_dir': str(config),
+        'bridge_params': str(bridge_params)}, prefix=prefix)
+    run.wait_for('control resumed', timeout=240.0)
+    restarted = run.restart_profile()
+    time.sleep(START_DELAY + SINE + 1.0)
+    code = run.stop()
+    output = run.output()
+    rig_code = rig.stop()
+    rig_out = rig.output()
+    assert code == 0, f'ros2 launch exited with {code}\n{output[-4000:]}'
+    check_clean_exits(output, {'recorder', 'can_bridge', 'reference', 'smc_controller'})
+    assert rig_code == 0, rig_out
+    assert 'rig-emulator stopped' in rig_out and 'Traceback' not in rig_out, rig_out
+
+    cmp = compare_with_lockstep(bag, config, 'smc', 'compression', 1.0 / RATE, SINE, restarted)
+    print(f'\nsmc on compression over CAN: {cmp.summary()}\n{rig_out.strip()[-300:]}')
+    assert cmp.controller == CATALOG['smc']
+    assert cmp.control_period == pytest.approx(1.0 / RATE)
+    assert cmp.samples >= 0.5 * cmp.expected_samples, cmp.summary()
+    assert cmp.position_span >= 0.8, cmp.summary()
+    low, high = MAX_RATIO
+    assert low <= cmp.ratio('max_abs_error_m') <= high, cmp.summary()
