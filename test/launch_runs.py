@@ -120,7 +120,6 @@ class LaunchRun:
                  prefix: tuple[str, ...] = ()) -> None:
         from ros_harness import BIN
         self.prefix = tuple(prefix)
-        self._arguments = dict(arguments)
         args = [f'{k}:={v}' for k, v in arguments.items()]
         args.append(f'sigterm_timeout:={self.SIGTERM_TIMEOUT}')
         self.proc = start([*prefix, str(BIN / 'ros2'), 'launch', 'hydroservo_ros', launch_file,
@@ -148,16 +147,15 @@ class LaunchRun:
                 return
         raise AssertionError(f'{" ".join(cmd)}: {res.stdout} {res.stderr}')
 
-    def restart_profile(self) -> float:
-        """Restart the reference's profile now; return the wall-clock time it was at rest.
+    def start_profile(self, kind: str) -> float:
+        """Switch the reference to profile ``kind``; return the wall-clock time just before.
 
-        The reference starts its profile at the first position sample, which may come long
-        before the controller has loaded (compiled) its law. So once control has resumed the
-        test sets ``profile.kind`` to hold and back (``restart_on_change``: the profile time
-        starts again, its start delay included), as a user would with ``ros2 param set``.
+        The reference starts its profile time at its first position sample, which may come
+        long before the controller has loaded (compiled) its law. So the launch starts with
+        ``profile:=hold`` and, once control has resumed, the test sets ``profile.kind`` with
+        ``ros2 param set`` as a user would: with ``restart_on_change`` the profile time starts
+        again, its start delay included.
         """
-        kind = self._arguments.get('profile', 'sine')
-        self.set_parameter('/reference', 'profile.kind', 'hold')
         at_rest = time.time()
         self.set_parameter('/reference', 'profile.kind', kind)
         return at_rest
@@ -185,6 +183,11 @@ class Comparison:
     def ratio(self, key: str) -> float:
         """Return graph / lockstep of metric ``key``."""
         return self.graph[key] / self.lockstep[key]
+
+    def kept_rate(self, period: float) -> bool:
+        """Return True if the graph kept its rate: 95 % of the samples, no gap over 3 periods."""
+        return (self.samples >= 0.95 * self.expected_samples
+                and self.largest_gap <= 3.0 * period * 1.01)
 
     def summary(self) -> str:
         """Return one line with the numbers."""
@@ -216,7 +219,7 @@ def compare_with_lockstep(bag: Path, config: Path, controller: str, axis: str,
 
     The window is the first ``duration`` seconds of the profile after its start delay, the
     part where the reference moves: in the bag it starts at the first reference sample after
-    ``after`` that left the profile's offset (see :meth:`LaunchRun.restart_profile`), in the
+    ``after`` that left the profile's offset (see :meth:`LaunchRun.start_profile`), in the
     lockstep run at ``start_delay``.
 
     Args:
@@ -226,7 +229,7 @@ def compare_with_lockstep(bag: Path, config: Path, controller: str, axis: str,
         axis: The axis.
         period: The control period [s].
         duration: Window length [s].
-        after: Wall-clock time [s since the epoch] at which the profile was restarted.
+        after: Wall-clock time [s since the epoch] before the profile was started.
     """
     bench = load_bench(config / 'bench.yaml')
     profile = from_mapping(ProfileParams,

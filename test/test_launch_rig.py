@@ -29,9 +29,15 @@ emulator exit 0, every node reports a clean exit, nothing printed a traceback, a
 recorded tracking is compared loosely with the lockstep run of the same law and period:
 the path has more delay than plant_sim's (the bridge publishes a sample and forwards a command
 at its next 10 ms tick, the emulator applies a command when its frame arrives) and the CAN
-signals are scaled integers. Measured under load (load average 8-20 on 2 cores): see the
-printed numbers; max |e| within 1/1.5 and 6 times the lockstep value, the position spanning at
-least 80 % of the reference's span.
+signals are scaled integers. Measured under load (load average 17, 249 of 250 samples): max
+|e| 19.7 mm against 5.2 mm lockstep (x3.8), RMS 6.4 mm against 3.2 mm (x2.0). So: max |e|
+within 1/2 and 7 times, RMS within 1/2 and 5 times the lockstep value, at least 40 % of the
+samples, the measured position spanning 80-150 % of the reference's span. No control (span
+0) or an unstable loop (x30) fail.
+
+Needs can_bridge on the shared shutdown path of the nodes (``common.run``): with rclpy's own
+signal handler a second SIGINT (Ctrl-C reaches every node, then launch sends its own) ends its
+exit with a KeyboardInterrupt traceback and exit code -2.
 """
 
 from pathlib import Path
@@ -56,7 +62,8 @@ RATE = 50.0                 # Hz: emulator sensor frames, control period 1 / RAT
 COMMAND_RATE = 100.0        # Hz: the bridge's tick (sensor publishing, command frames)
 SINE = 5.0                  # s of the sine compared
 START_DELAY = 1.0           # s, profile.start_delay of config/reference.yaml
-MAX_RATIO = (1 / 1.5, 6.0)
+MAX_RATIO = (1 / 2, 7.0)
+RMS_RATIO = (1 / 2, 5.0)
 
 
 def _run(*cmd, timeout=10.0):
@@ -110,13 +117,18 @@ def test_rig_launch_closes_the_loop_over_can(ros_package, ros2_cli, processes, t
     assert rig.wait_for_output('rig-emulator on', timeout=120.0), rig.output()
     bag = tmp_path / 'bag'
     run = LaunchRun(processes, 'rig.launch.py', {
-        'controller': 'smc', 'axis': 'compression', 'profile': 'sine', 'record': 'true',
+        'controller': 'smc', 'axis': 'compression', 'profile': 'hold', 'record': 'true',
         'recorder': 'node', 'bag': str(bag), 'config_dir': str(config),
         'bridge_params': str(bridge_params)}, prefix=prefix)
     run.wait_for('control resumed', timeout=240.0)
-    restarted = run.restart_profile()
+    ready = time.monotonic()
+    restarted = run.start_profile('sine')
+    set_at = time.monotonic()
     time.sleep(START_DELAY + SINE + 1.0)
+    stop_at = time.monotonic()
     code = run.stop()
+    timing = (f'start {ready - run.started_at:.0f} s, param set {set_at - ready:.1f} s, '
+              f'stop {time.monotonic() - stop_at:.1f} s')
     output = run.output()
     rig_code = rig.stop()
     rig_out = rig.output()
@@ -126,10 +138,11 @@ def test_rig_launch_closes_the_loop_over_can(ros_package, ros2_cli, processes, t
     assert 'rig-emulator stopped' in rig_out and 'Traceback' not in rig_out, rig_out
 
     cmp = compare_with_lockstep(bag, config, 'smc', 'compression', 1.0 / RATE, SINE, restarted)
-    print(f'\nsmc on compression over CAN: {cmp.summary()}\n{rig_out.strip()[-300:]}')
+    print(f'\nsmc on compression over CAN: {cmp.summary()}; {timing}\n'
+          f'{rig_out.strip()[-300:]}')
     assert cmp.controller == CATALOG['smc']
     assert cmp.control_period == pytest.approx(1.0 / RATE)
-    assert cmp.samples >= 0.5 * cmp.expected_samples, cmp.summary()
-    assert cmp.position_span >= 0.8, cmp.summary()
-    low, high = MAX_RATIO
-    assert low <= cmp.ratio('max_abs_error_m') <= high, cmp.summary()
+    assert cmp.samples >= 0.4 * cmp.expected_samples, cmp.summary()
+    assert 0.8 <= cmp.position_span <= 1.5, cmp.summary()
+    for key, (low, high) in (('max_abs_error_m', MAX_RATIO), ('rms_error_m', RMS_RATIO)):
+        assert low <= cmp.ratio(key) <= high, f'{key}: {cmp.summary()}'

@@ -30,18 +30,21 @@ and is no replica of the 1 kHz lockstep run (smc sigmoid goes unstable). At 50 H
 mostly keeps its rate; the lockstep run at a 20 ms period tracks the sine almost as well as at 1 ms
 (max |e| smc 5.2 mm against 4.4 mm, linear 12.9 mm either way).
 
-Tolerance, from 12 runs (3 per configuration) measured while other jobs loaded the machine
-(load average 8-21 on 2 cores): graph/lockstep of max |e| 1.3-3.4, of the RMS error 1.1-3.3.
-The differences are the graph's nature plus the load: the reference arrives by its own 100 Hz
-timer (up to 10 ms old, 0.6 mm at the sine's speed); a command acts from the plant tick after
-its arrival, a period late when the loaded machine delays it by more than 20 ms; a stalled
-plant tick integrates the missed periods with the held command (87-92 % of the samples came).
-With 100 Hz on a quieter machine the ratio was 1.15 (4.28 mm against 3.71 mm, smc). So:
-max |e| and RMS error within 1/1.5 and 4 times the lockstep value, the samples at the
-configured period (median interval) with at least half of them present, and the measured
-position spanning at least 80 % of the reference's span. An unstable loop (the 1 kHz smc:
-x35), no control (x4.6 RMS for linear, x12 for smc, span 0), a law or rate that ignores the
-parameter files fail. Skipped where rclpy, launch, launch_ros or ros2cli are missing.
+Tolerance, from 13 runs measured while other jobs loaded the machine (load average 8-23 on
+2 cores). Where the graph kept its rate (at least 95 % of the samples, no gap over 3 periods)
+graph/lockstep of max |e| was 0.8-1.4 (RMS 0.85-1.05); the graph can beat the lockstep run
+because the controller's reference is newer than the sample it pairs it with (the reference
+comes by its own 100 Hz timer, the sample is stamped half a period before it is published).
+Where other jobs starved the graph (50-92 % of the samples, gaps of 60-340 ms; a stalled plant
+tick integrates the missed periods with the held command, a late command acts a period late)
+max |e| grew to 2.1-5.2 times, RMS to 1.2-3.3 times the lockstep value. So: max |e| and RMS
+within 1/2 and 2 times the lockstep value when the graph kept its rate, within 1/2 and 7
+(max) or 5 (RMS) times otherwise; the samples at the configured period (median interval), at
+least 40 % of them present, and the measured position spanning 80-150 % of the reference's
+span. An unstable loop (the 1 kHz smc: x35), no control (span 0), a law or rate that ignores
+the parameter files (checked in the bag's configuration) fail. With 100 Hz on a quieter
+machine the ratio was 1.15 (4.28 mm against 3.71 mm, smc). Skipped where rclpy, launch,
+launch_ros or ros2cli are missing.
 """
 
 import pytest
@@ -60,8 +63,9 @@ REFERENCE_RATE = 100.0  # Hz
 STALE_TIMEOUT = 0.2     # s, 10 periods: a short stall of the loaded machine is no fault
 SINE = 5.0              # s of the sine compared (one period of the 0.2 Hz sine)
 START_DELAY = 1.0       # s, profile.start_delay of config/reference.yaml
-MAX_RATIO = (1 / 1.5, 4.0)
-RMS_RATIO = (1 / 1.5, 4.0)
+#: graph / lockstep bounds: (low, high where the graph kept its rate, high otherwise)
+MAX_RATIO = (1 / 2, 2.0, 7.0)
+RMS_RATIO = (1 / 2, 2.0, 5.0)
 
 
 @pytest.mark.parametrize('axis', ['compression', 'traction'])
@@ -71,26 +75,34 @@ def test_sim_launch_tracks_like_lockstep(ros_package, ros2_cli, processes, tmp_p
     config = write_config(tmp_path / 'config', RATE, REFERENCE_RATE, STALE_TIMEOUT)
     bag = tmp_path / 'bag'
     run = LaunchRun(processes, 'sim.launch.py', {
-        'controller': controller, 'axis': axis, 'profile': 'sine', 'record': 'true',
+        'controller': controller, 'axis': axis, 'profile': 'hold', 'record': 'true',
         'recorder': 'node', 'bag': str(bag), 'config_dir': str(config)})
     # Printed once the reference and the sensors are fresh; the first start of a process
     # may compile the numba kernels (a minute on a loaded machine).
     run.wait_for('control resumed', timeout=240.0)
-    restarted = run.restart_profile()
+    ready = time.monotonic()
+    restarted = run.start_profile('sine')
+    set_at = time.monotonic()
     time.sleep(START_DELAY + SINE + 1.0)
+    stop_at = time.monotonic()
     code = run.stop()
+    timing = (f'start {ready - run.started_at:.0f} s, param set {set_at - ready:.1f} s, '
+              f'stop {time.monotonic() - stop_at:.1f} s')
     output = run.output()
     assert code == 0, f'ros2 launch exited with {code}\n{output[-4000:]}'
     check_clean_exits(output, {'recorder', 'plant_sim', 'reference',
                                f'{controller}_controller'})
 
     cmp = compare_with_lockstep(bag, config, controller, axis, 1.0 / RATE, SINE, restarted)
-    print(f'\n{controller} on {axis}: {cmp.summary()}')
+    print(f'\n{controller} on {axis}: {cmp.summary()}; {timing}')
     assert cmp.controller == CATALOG[controller]
     assert cmp.control_period == pytest.approx(1.0 / RATE)
     assert cmp.reference_amplitude == pytest.approx(0.05, abs=1e-3)
     assert cmp.median_interval == pytest.approx(1.0 / RATE, rel=0.05), cmp.summary()
-    assert cmp.samples >= 0.5 * cmp.expected_samples, cmp.summary()
-    assert cmp.position_span >= 0.8, cmp.summary()
-    for key, (low, high) in (('max_abs_error_m', MAX_RATIO), ('rms_error_m', RMS_RATIO)):
-        assert low <= cmp.ratio(key) <= high, f'{key}: {cmp.summary()}'
+    assert cmp.samples >= 0.4 * cmp.expected_samples, cmp.summary()
+    assert 0.8 <= cmp.position_span <= 1.5, cmp.summary()
+    regular = cmp.kept_rate(1.0 / RATE)
+    for key, (low, high, starved) in (('max_abs_error_m', MAX_RATIO),
+                                      ('rms_error_m', RMS_RATIO)):
+        assert low <= cmp.ratio(key) <= (high if regular else starved), (
+            f'{key} ({"kept its rate" if regular else "starved"}): {cmp.summary()}')
