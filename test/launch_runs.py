@@ -26,7 +26,9 @@ lockstep experiment of the same configuration.
 from __future__ import annotations
 
 import dataclasses
+import os
 from pathlib import Path
+import random
 import re
 import shutil
 import signal
@@ -115,15 +117,21 @@ class LaunchRun:
     #: ``sigterm_timeout``, default 5). Fast DDS' teardown at process exit alone takes 2-5 s
     #: when other jobs load the two cores (measured), which is not a failure of the node.
     SIGTERM_TIMEOUT = 30
+    #: ROS_DOMAIN_ID range of the runs. Test sessions (conftest.py) and ros2-jazzy's env.sh
+    #: pick 1-100 at random; a launch sharing its domain with another session's graph would
+    #: record that graph's messages (seen: another controller's /hydroservo/config). 215-232
+    #: are the other IDs ROS 2 documents as safe on Linux.
+    DOMAIN_IDS = range(215, 233)
 
     def __init__(self, start: Any, launch_file: str, arguments: dict[str, str],
                  prefix: tuple[str, ...] = ()) -> None:
         from ros_harness import BIN
         self.prefix = tuple(prefix)
+        self.env = {'ROS_DOMAIN_ID': str(random.SystemRandom().choice(self.DOMAIN_IDS))}
         args = [f'{k}:={v}' for k, v in arguments.items()]
         args.append(f'sigterm_timeout:={self.SIGTERM_TIMEOUT}')
         self.proc = start([*prefix, str(BIN / 'ros2'), 'launch', 'hydroservo_ros', launch_file,
-                           *args])
+                           *args], env=self.env)
         self.started_at = time.monotonic()
 
     def output(self) -> str:
@@ -142,7 +150,7 @@ class LaunchRun:
                '30', node, name, value]
         for _ in range(attempts):   # its service wait is 5 s: short on a loaded machine
             res = subprocess.run(cmd, capture_output=True, text=True, timeout=120,
-                                 stdin=subprocess.DEVNULL)
+                                 stdin=subprocess.DEVNULL, env={**os.environ, **self.env})
             if 'Set parameter successful' in res.stdout:
                 return
         raise AssertionError(f'{" ".join(cmd)}: {res.stdout} {res.stderr}')

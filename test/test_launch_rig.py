@@ -15,7 +15,7 @@
 """Real ROS 2 Jazzy: rig.launch.py closing the loop through can_bridge and the rig emulator.
 
 The rig emulator (``python -m hydroservo_ros rig-emulator``) and ``ros2 launch hydroservo_ros
-rig.launch.py controller:=smc axis:=compression profile:=sine record:=true`` (can_bridge
+rig.launch.py controller:=smc axis:=compression profile:=hold record:=true`` (can_bridge
 lifecycle node, configured and activated by the launch file, reference, smc controller,
 recorder) run in a private network namespace that this test creates, with python-can's
 ``udp_multicast`` bus on the namespace's loopback: no datagram can leave the machine (see
@@ -23,7 +23,8 @@ recorder) run in a private network namespace that this test creates, with python
 The namespace is deleted in the fixture's teardown; the test skips where ``ip netns add``
 fails (needs root) or python-can's multicast extra (msgpack) is missing.
 
-The loop runs at 50 Hz as in test_launch_sim.py (the emulator's sensor frames, the
+The sine is started by ``ros2 param set`` once control runs, and the loop runs at 50 Hz, as
+in test_launch_sim.py (the emulator's sensor frames, the
 controller's period; the bridge's command frames at 100 Hz). After Ctrl-C: ros2 launch and the
 emulator exit 0, every node reports a clean exit, nothing printed a traceback, and the
 recorded tracking is compared loosely with the lockstep run of the same law and period:

@@ -15,20 +15,22 @@
 """Real ROS 2 Jazzy: sim.launch.py in closed loop, recorded, compared with the lockstep run.
 
 For each controller (linear, smc with its default variant sigmoid) on each axis,
-``ros2 launch hydroservo_ros sim.launch.py controller:=C axis:=A profile:=sine record:=true``
+``ros2 launch hydroservo_ros sim.launch.py controller:=C axis:=A profile:=hold record:=true``
 runs as a real process (the package found through the ``ros_package`` fixture), with the
 parameter set of :func:`launch_runs.write_config` (``config_dir:=``): the bench at 50 Hz.
-After the sine has run for ``SINE`` seconds the test presses Ctrl-C (SIGINT to the process
-group). Then: ros2 launch exits 0, it reports a clean exit (code 0) of each of its four
-processes, nothing printed a traceback, the bag records the controller and the control period
-of the run, and its tracking matches the in-process lockstep run of the same configuration
-(:func:`hydroservo_ros.experiment.runner.run_axis`, same law file, profile and period).
+Once control runs, ``ros2 param set /reference profile.kind sine`` starts the sine (see
+:meth:`launch_runs.LaunchRun.start_profile`); after ``SINE`` seconds of it the test presses
+Ctrl-C (SIGINT to the process group). Then: ros2 launch exits 0, it reports a clean exit
+(code 0) of each of its four processes, nothing printed a traceback, the bag records the
+controller and the control period of the run, and its tracking matches the in-process
+lockstep run of the same configuration (:func:`hydroservo_ros.experiment.runner.run_axis`,
+same law file, profile and period).
 
 Why 50 Hz, not the bench's 1 kHz: with rclpy's SingleThreadedExecutor the 1 kHz graph is
 irregular on a 2-core machine (200-480 Hz achieved, stalls of seconds while other jobs run)
 and is no replica of the 1 kHz lockstep run (smc sigmoid goes unstable). At 50 Hz the graph
-mostly keeps its rate; the lockstep run at a 20 ms period tracks the sine almost as well as at 1 ms
-(max |e| smc 5.2 mm against 4.4 mm, linear 12.9 mm either way).
+mostly keeps its rate; the lockstep run at a 20 ms period tracks the sine almost as well as
+at 1 ms (max |e| smc 5.2 mm against 4.4 mm, linear 12.9 mm either way).
 
 Tolerance, from 13 runs measured while other jobs loaded the machine (load average 8-23 on
 2 cores). Where the graph kept its rate (at least 95 % of the samples, no gap over 3 periods)
