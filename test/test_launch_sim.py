@@ -32,14 +32,14 @@ and is no replica of the 1 kHz lockstep run (smc sigmoid goes unstable). At 50 H
 mostly keeps its rate; the lockstep run at a 20 ms period tracks the sine almost as well as
 at 1 ms (max |e| smc 5.2 mm against 4.4 mm, linear 12.9 mm either way).
 
-Tolerance, from 13 runs measured while other jobs loaded the machine (load average 8-23 on
+Tolerance, from 21 runs measured while other jobs loaded the machine (load average 8-23 on
 2 cores). Where the graph kept its rate (at least 95 % of the samples, no gap over 3 periods)
 graph/lockstep of max |e| was 0.8-1.4 (RMS 0.85-1.05); the graph can beat the lockstep run
 because the controller's reference is newer than the sample it pairs it with (the reference
 comes by its own 100 Hz timer, the sample is stamped half a period before it is published).
 Where other jobs starved the graph (50-92 % of the samples, gaps of 60-340 ms; a stalled plant
 tick integrates the missed periods with the held command, a late command acts a period late)
-max |e| grew to 2.1-5.2 times, RMS to 1.2-3.3 times the lockstep value. So: max |e| and RMS
+max |e| grew to 1.6-5.2 times, RMS to 1.1-3.3 times the lockstep value. So: max |e| and RMS
 within 1/2 and 2 times the lockstep value when the graph kept its rate, within 1/2 and 7
 (max) or 5 (RMS) times otherwise; the samples at the configured period (median interval), at
 least 40 % of them present, and the measured position spanning 80-150 % of the reference's
