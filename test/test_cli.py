@@ -20,6 +20,7 @@ import sys
 
 from hydroservo_ros import topics
 from hydroservo_ros.__main__ import main
+import numpy as np
 import pytest
 from rosbags.highlevel import AnyReader
 
@@ -88,3 +89,59 @@ def test_unknown_command_fails():
     with pytest.raises(SystemExit) as info:
         main(['no-such-command'])
     assert info.value.code == 2
+
+
+def _bag_with_a_bad_tail(path):
+    """Write a bag: 3 s tracked within 1 mm, then 1 s whose error is 50 mm (controller off)."""
+    from hydroservo_ros.experiment.bag import write_bag
+    from hydroservo_ros.experiment.record import AxisRecord, RunRecord
+    t = np.arange(4000) * 1e-3
+    ref = np.full(t.size, 0.2)
+    x = np.where(t < 3.0, 0.2 - 1e-3 * np.sin(2 * np.pi * t), 0.15)
+    n = t.size
+    meas = np.column_stack([x, np.full(n, 5e6), np.full(n, 4e6), np.full(n, 1.01e7),
+                            np.zeros(n)])
+    state = np.column_stack([x, np.zeros(n), meas[:, 1], meas[:, 2]])
+    rec = AxisRecord(name='compression', controller='smc_ff_sigmoid', t=t, state=state,
+                     measurement=meas, reference_position=ref, reference_velocity=np.zeros(n),
+                     command=np.where(t < 3.0, 0.1, 0.0), fault=np.zeros(n, dtype=bool))
+    write_bag(RunRecord(axes={'compression': rec}, control_period=1e-3), path)
+    return path
+
+
+def test_report_t_end_leaves_out_the_tail_of_the_bag(tmp_path, capsys):
+    bag = _bag_with_a_bad_tail(tmp_path / 'bag')
+    assert main(['report', str(bag), '--out', str(tmp_path / 'all')]) == 0
+    whole = json.loads((tmp_path / 'all' / 'metrics.json').read_text())
+    assert whole['metrics']['compression']['max_abs_error_m'] == pytest.approx(0.05)
+    assert 't_end_s' not in whole['metadata']
+    assert main(['report', str(bag), '--out', str(tmp_path / 'cut'), '--t-start', '0.5',
+                 '--t-end', '2.999']) == 0
+    cut = json.loads((tmp_path / 'cut' / 'metrics.json').read_text())
+    m = cut['metrics']['compression']
+    assert m['max_abs_error_m'] == pytest.approx(1e-3, rel=1e-3)
+    assert m['t_start_s'] == pytest.approx(0.5) and m['t_end_s'] == pytest.approx(2.999)
+    assert m['samples'] == 2500
+    assert cut['metadata']['t_end_s'] == 2.999 and cut['metadata']['t_start_s'] == 0.5
+
+
+@pytest.mark.parametrize('args, message', [
+    (['--t-start', '2', '--t-end', '1'], '--t-end 1 s must be greater than --t-start 2 s'),
+    (['--t-start', '2', '--t-end', '2'], '--t-end 2 s must be greater than --t-start 2 s'),
+    (['--t-end', '9'], '--t-end 9 s is outside the bag: the bag spans [0, 3.999] s'),
+    (['--t-end', '-1'], '--t-end -1 s must be greater than --t-start 0 s'),
+    (['--t-end', 'nan'], '--t-end nan is not a finite number'),
+])
+def test_report_t_end_is_validated(tmp_path, capsys, args, message):
+    bag = _bag_with_a_bad_tail(tmp_path / 'bag')
+    assert main(['report', str(bag), '--out', str(tmp_path / 'rep'), *args]) == 2
+    err = capsys.readouterr().err
+    assert message in err, err
+    assert not (tmp_path / 'rep' / 'metrics.json').exists()
+
+
+def test_report_t_end_must_be_a_number(tmp_path, capsys):
+    with pytest.raises(SystemExit) as info:
+        main(['report', str(tmp_path / 'bag'), '--t-end', 'soon'])
+    assert info.value.code == 2
+    assert '--t-end' in capsys.readouterr().err

@@ -175,3 +175,15 @@ def test_run_metrics_are_json_ready():
     assert jsonable({'a': np.float32(1.5), 'b': [float('inf')]}) == {'a': 1.5, 'b': [None]}
     table = format_table(metrics)
     assert table.splitlines()[0].startswith('axis') and 'traction' in table
+
+
+def test_t_end_closes_the_window():
+    t = np.arange(3000) * DT
+    ref = np.full(3000, 0.1)
+    x = np.where(t < 2.0, 0.1 - 1e-4, 0.0)   # the tail: controller off, 0.1 m error
+    m = axis_metrics(axis(t, ref, x), t_start=0.5, t_end=1.5)
+    assert_allclose(m['max_abs_error_m'], 1e-4)
+    assert m['samples'] == 1001.0 and m['t_end_s'] == 1.5
+    assert_allclose(axis_metrics(axis(t, ref, x), t_start=0.5)['max_abs_error_m'], 0.1)
+    assert run_metrics(RunRecord(axes={'compression': axis(t, ref, x)}, control_period=DT),
+                       0.5, t_end=1.5)['compression'] == m

@@ -15,8 +15,9 @@
 """Tracking and chattering metrics of a run, as reported for the bench.
 
 Errors use the measured position (potentiometer), as the rig does: e = x_p^0 - x_p. Every
-metric is computed over the analysis window t >= ``t_start``; samples whose error is not
-finite (missing reference) are left out of the error metrics. All values are plain floats
+metric is computed over the analysis window t >= ``t_start`` (and t <= ``t_end`` when
+given); samples whose error is not finite (missing reference) are left out of the error
+metrics. All values are plain floats
 (NaN when undefined); :func:`jsonable` turns NaN into None for JSON.
 """
 
@@ -64,14 +65,16 @@ def _last_step(r: np.ndarray) -> int | None:
     return int(jumps[-1]) + 1
 
 
-def axis_metrics(rec: AxisRecord, t_start: float = 0.0, settle_band: float = 0.002
-                 ) -> dict[str, float]:
-    """Metrics of one axis over t >= ``t_start``.
+def axis_metrics(rec: AxisRecord, t_start: float = 0.0, settle_band: float = 0.002,
+                 t_end: float | None = None) -> dict[str, float]:
+    """Metrics of one axis over t_start <= t (<= ``t_end``).
 
     Args:
         rec: The axis record.
         t_start: Start of the analysis window [s] (skip the initial transient).
         settle_band: Half-width [m] of the band around the reference for the settling time.
+        t_end: End of the analysis window [s], included (leave out a recording's tail, e.g.
+            after the controller stopped); None for the end of the record.
 
     Returns:
         A dict of floats:
@@ -94,6 +97,8 @@ def axis_metrics(rec: AxisRecord, t_start: float = 0.0, settle_band: float = 0.0
     """
     t_all = np.asarray(rec.t, dtype=np.float64)
     sel = t_all >= t_start
+    if t_end is not None:
+        sel &= t_all <= t_end
     t = t_all[sel]
     e = np.asarray(rec.error, dtype=np.float64)[sel]
     u = np.asarray(rec.command, dtype=np.float64)[sel]
@@ -153,10 +158,11 @@ def axis_metrics(rec: AxisRecord, t_start: float = 0.0, settle_band: float = 0.0
     return out
 
 
-def run_metrics(record: RunRecord, t_start: float = 0.0, settle_band: float = 0.002
-                ) -> dict[str, dict[str, float]]:
+def run_metrics(record: RunRecord, t_start: float = 0.0, settle_band: float = 0.002,
+                t_end: float | None = None) -> dict[str, dict[str, float]]:
     """:func:`axis_metrics` of every axis of ``record``, by axis name."""
-    return {name: axis_metrics(rec, t_start, settle_band) for name, rec in record.axes.items()}
+    return {name: axis_metrics(rec, t_start, settle_band, t_end)
+            for name, rec in record.axes.items()}
 
 
 def jsonable(value: Any) -> Any:

@@ -46,18 +46,19 @@ METRICS_CONFIG = 'metrics_window'   # section of the run configuration holding t
 
 
 def metrics_document(record: RunRecord, t_start: float = 0.0,
-                     source: str | None = None) -> dict[str, Any]:
+                     source: str | None = None, t_end: float | None = None) -> dict[str, Any]:
     """Metrics of ``record`` with metadata, as written to metrics.json (NaN kept as floats).
 
     Args:
         record: The run.
         t_start: Start of the analysis window [s].
         source: Where the record comes from (e.g. the bag path), or None.
+        t_end: End of the analysis window [s] (included); None for the end of the record.
 
     Returns:
         ``{'metadata': {...}, 'metrics': {axis: {...}}}`` where metadata holds the package
-        version, the control period [s], the duration [s], the controller per axis and
-        ``t_start`` [s].
+        version, the control period [s], the duration [s], the controller per axis,
+        ``t_start`` [s] and, when given, ``t_end`` [s].
     """
     durations = [float(a.t[-1] - a.t[0]) for a in record.axes.values() if len(a.t)]
     metadata: dict[str, Any] = {
@@ -67,9 +68,11 @@ def metrics_document(record: RunRecord, t_start: float = 0.0,
         'controllers': {name: a.controller for name, a in record.axes.items()},
         't_start_s': float(t_start),
     }
+    if t_end is not None:
+        metadata['t_end_s'] = float(t_end)
     if source is not None:
         metadata['source'] = source
-    return {'metadata': metadata, 'metrics': run_metrics(record, t_start)}
+    return {'metadata': metadata, 'metrics': run_metrics(record, t_start, t_end=t_end)}
 
 
 def _write_json(doc: dict[str, Any], path: Path) -> None:
@@ -117,8 +120,36 @@ def stored_t_start(record: RunRecord) -> float:
     return float(value) if isinstance(value, (int, float)) and math.isfinite(value) else 0.0
 
 
+class WindowError(ValueError):
+    """The metrics window asked for does not fit the bag (the message says why)."""
+
+
+def check_window(record: RunRecord, t_start: float, t_end: float | None) -> None:
+    """Check a metrics window against a record: finite, t_end > t_start, within the record.
+
+    Raises:
+        WindowError: naming the option, its value and the bag's time span.
+    """
+    spans = [(float(a.t[0]), float(a.t[-1])) for a in record.axes.values() if len(a.t)]
+    first = min((lo for lo, _ in spans), default=math.nan)
+    last = max((hi for _, hi in spans), default=math.nan)
+    span = f'the bag spans [{first:.6g}, {last:.6g}] s'
+    if not math.isfinite(t_start):
+        raise WindowError(f'--t-start {t_start!r} is not a finite number of seconds')
+    if t_end is None:
+        return
+    if not math.isfinite(t_end):
+        raise WindowError(f'--t-end {t_end!r} is not a finite number of seconds')
+    if t_end <= t_start:
+        raise WindowError(f'--t-end {t_end:g} s must be greater than --t-start {t_start:g} s')
+    if not spans or not first < t_end <= last:
+        raise WindowError(f'--t-end {t_end:g} s is outside the bag: {span} (times relative '
+                          'to the first position sample of a wall-clock bag)')
+
+
 def report(bag_path: str | Path, out_dir: str | Path | None = None,
-           t_start: float | None = None) -> dict[str, dict[str, float]]:
+           t_start: float | None = None,
+           t_end: float | None = None) -> dict[str, dict[str, float]]:
     """Compute the metrics and the figure of any bench bag.
 
     Writes ``out_dir/metrics.json`` and ``out_dir/run.png``.
@@ -129,44 +160,53 @@ def report(bag_path: str | Path, out_dir: str | Path | None = None,
         t_start: Start of the metrics window [s] (relative to the first sample of a
             wall-clock bag, see :func:`read_bag`); None for the window that
             :func:`write_outputs` stored in the bag's configuration, else 0.
+        t_end: End of the metrics window [s] (same time base, included), to leave out the
+            tail of a recording (after the controller stopped); None for the end of the bag.
 
     Returns:
         The metrics by axis (as :func:`run_metrics`).
 
     Raises:
         BagError: the bag cannot be read (see :func:`read_bag`).
+        WindowError: ``t_end`` is not after ``t_start`` or not within the bag.
     """
     record = read_bag(bag_path)
     if t_start is None:
         t_start = stored_t_start(record)
+    check_window(record, t_start, t_end)
     out = default_report_dir(bag_path) if out_dir is None else Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    doc = metrics_document(record, t_start, source=str(bag_path))
+    doc = metrics_document(record, t_start, source=str(bag_path), t_end=t_end)
     _write_json(doc, out / METRICS_FILE)
     plot_run(record, out / FIGURE_FILE, title=Path(bag_path).name)
     return doc['metrics']
 
 
 def add_report_arguments(parser: argparse.ArgumentParser) -> None:
-    """Add the arguments of ``report BAG [--out DIR] [--t-start S]`` to ``parser``."""
+    """Add the arguments of ``report BAG [--out DIR] [--t-start S] [--t-end S]``."""
     parser.add_argument('bag', type=Path, help='bag directory (or .mcap/.db3 file)')
     parser.add_argument('--out', type=Path, default=None, metavar='DIR',
                         help='output directory (default: <bag>_report next to the bag)')
     parser.add_argument('--t-start', type=float, default=None, metavar='S',
                         help='start of the metrics window [s] (default: the window that '
                              '`experiment` stored in the bag, else 0)')
+    parser.add_argument('--t-end', type=float, default=None, metavar='S',
+                        help='end of the metrics window [s], included, after --t-start and '
+                             'within the bag: leaves out the tail of a recording, e.g. after '
+                             'the controller stopped (default: the end of the bag)')
 
 
 def run_report(args: argparse.Namespace) -> int:
     """Run ``report`` from parsed arguments: print the metrics table.
 
     Returns:
-        0 on success, 2 when the bag cannot be read (message on stderr).
+        0 on success, 2 (argparse's code for a usage error) when the bag cannot be read or
+        the window does not fit it (message on stderr).
     """
     out = default_report_dir(args.bag) if args.out is None else args.out
     try:
-        metrics = report(args.bag, out, args.t_start)
-    except BagError as err:
+        metrics = report(args.bag, out, args.t_start, getattr(args, 't_end', None))
+    except (BagError, WindowError) as err:
         print(f'error: {err}', file=sys.stderr)
         return 2
     print(format_table(metrics))
