@@ -91,17 +91,25 @@ def check_defaults_match_yaml(cls: type, path: Path, section: str) -> None:
             assert values[name] == default, (path.name, name, values[name], default)
 
 
-def check_qos(topic: str, qos: Any, subscriber: bool = False) -> None:
+def check_qos(topic: str, qos: Any, subscriber: bool = False, recorder: bool = False) -> None:
     """Check the QoS of the table: sensors best effort/5, config latched, the rest reliable/10.
 
     A /hydroservo/config subscriber keeps 100 (one latched message per node), a publisher 1.
+
+    The documented exception, ``recorder``: the recorder's subscriptions of the 1 kHz topics
+    (sensors, references, valve commands) keep ``recorder.RECORDER_DEPTH`` (1 s of samples)
+    so that a scheduling gap of the recorder process loses no sample; their reliability and
+    durability are the table's (best effort on the sensors, to match the publishers).
     """
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, ReliabilityPolicy
+    deep = recorder and subscriber and topic not in (topics.CONFIG, topics.DIAGNOSTICS)
+    if deep:
+        from hydroservo_ros.nodes.recorder import RECORDER_DEPTH
     assert qos.history == HistoryPolicy.KEEP_LAST, topic
     if topic in topics.sensor_topics(AXES):
         assert qos.reliability == ReliabilityPolicy.BEST_EFFORT, topic
         assert qos.durability == DurabilityPolicy.VOLATILE, topic
-        assert qos.depth == 5, topic
+        assert qos.depth == (RECORDER_DEPTH if deep else 5), topic
     elif topic == topics.CONFIG:
         assert qos.reliability == ReliabilityPolicy.RELIABLE, topic
         assert qos.durability == DurabilityPolicy.TRANSIENT_LOCAL, topic
@@ -109,7 +117,7 @@ def check_qos(topic: str, qos: Any, subscriber: bool = False) -> None:
     else:
         assert qos.reliability == ReliabilityPolicy.RELIABLE, topic
         assert qos.durability == DurabilityPolicy.VOLATILE, topic
-        assert qos.depth == 10, topic
+        assert qos.depth == (RECORDER_DEPTH if deep else 10), topic
 
 
 def type_name(msg_class: Any) -> str:
@@ -119,11 +127,12 @@ def type_name(msg_class: Any) -> str:
 
 
 def check_endpoints(ros: Any, node: Any, publishes: Iterable[str],
-                    subscribes: Iterable[str]) -> None:
+                    subscribes: Iterable[str], recorder: bool = False) -> None:
     """Check the node publishes/subscribes exactly these topics, with the table's types/QoS.
 
     Reads the node's own endpoints (the QoS it asked for, depth included: DDS discovery does
     not carry the depth) and checks the probe sees the same topics and types in the graph.
+    ``recorder``: the recorder's deeper subscriptions (see :func:`check_qos`).
     """
     table = topics.all_topics(AXES)
     pubs = {p.topic_name: p for p in node.publishers if p.topic_name not in BUILTIN_TOPICS}
@@ -133,7 +142,7 @@ def check_endpoints(ros: Any, node: Any, publishes: Iterable[str],
     for endpoints, subscriber in ((pubs, False), (subs, True)):
         for topic, endpoint in endpoints.items():
             assert type_name(endpoint.msg_type) == table[topic], topic
-            check_qos(topic, endpoint.qos_profile, subscriber)
+            check_qos(topic, endpoint.qos_profile, subscriber, recorder)
     name, namespace = node.get_name(), node.get_namespace()
 
     def graph_matches() -> bool:

@@ -58,12 +58,13 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
                                 SetParametersResult)
 import rclpy
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.logging import get_logger
 from rclpy.node import Node
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, qos_profile_sensor_data, QoSProfile,
                        ReliabilityPolicy)
 from rclpy.signals import SignalHandlerOptions
+from rclpy.task import Future
 import yaml
 
 #: Sensor topics, both ends: best effort, keep last 5.
@@ -397,6 +398,10 @@ class BenchNode(Node):
     def on_shutdown(self) -> None:
         """Publish the final messages (neutral commands); called before rclpy shuts down."""
 
+    def make_executor(self) -> Executor:
+        """Return the executor :func:`run` spins this node with (a SingleThreadedExecutor)."""
+        return SingleThreadedExecutor(context=self.context)
+
     def warn_throttled(self, key: str, text: str, period: float = 1.0) -> None:
         """Log a warning at most once per ``period`` [s] for each ``key``.
 
@@ -440,12 +445,19 @@ class _StopFlag:
 
 
 def spin_until_stopped(node: Node, stop: threading.Event) -> None:
-    """Spin ``node`` until ``stop`` is set or the context is shut down."""
-    executor = SingleThreadedExecutor(context=node.context)
+    """Spin ``node`` until ``stop`` is set or the context is shut down.
+
+    The executor is the node's :meth:`BenchNode.make_executor` (a SingleThreadedExecutor for a
+    plain Node). It runs callbacks for up to ``STOP_POLL_PERIOD`` at a time (until a future
+    that never completes, a new one each time: rclpy adds a done-callback to it per call),
+    then the loop checks the stop request.
+    """
+    make = getattr(node, 'make_executor', None)
+    executor = make() if make is not None else SingleThreadedExecutor(context=node.context)
     executor.add_node(node)
     try:
         while node.context.ok() and not stop.is_set():
-            executor.spin_once(timeout_sec=STOP_POLL_PERIOD)
+            executor.spin_until_future_complete(Future(), timeout_sec=STOP_POLL_PERIOD)
     finally:
         executor.remove_node(node)
         executor.shutdown(timeout_sec=0.0)

@@ -31,6 +31,18 @@ the controllers per axis, the control period and the recorder's own settings), t
 in the bag, which is the one the report reads. The merged YAML also goes to the bag's
 metadata (``custom_data['hydroservo_config']``).
 
+Keeping every sample
+    The recorder takes about 11 000 messages a second (nine sensor topics, a reference and a
+    valve command at 1 kHz) on a machine whose cores also run the simulator and the
+    controller. So its subscriptions of those 1 kHz streams keep a history of
+    ``RECORDER_DEPTH`` messages (1 s at 1 kHz; the reliability and durability stay the
+    table's, best effort on the sensors to match their publishers) instead of the table's 5
+    or 10: a scheduling gap of the recorder shorter than that loses nothing. The node spins
+    with rclpy's EventsExecutor (the executor in C++: a fraction of the SingleThreadedExecutor's
+    cost per message) and the callback does nothing but hand the serialized bytes to the
+    writer, stamped with the system clock (``time.time_ns``, the clock ``ros2 bag record``
+    uses; the node clock when ``use_sim_time`` is set at start-up).
+
 Stopping: SIGINT or SIGTERM (``ros2 launch`` sends SIGINT) closes the bag cleanly.
 """
 
@@ -49,11 +61,15 @@ from hydroservo_ros.nodes.common import (BenchNode, ConfigPublisher, Diagnostics
                                          now_ns, ParameterGroups, qos_for, RECORDER, run)
 from hydroservo_ros.nodes.options import RECORDER_READ_ONLY, RecorderParams
 from hydroservo_ros.params import ParameterError
+from rclpy.executors import Executor
+from rclpy.qos import HistoryPolicy, QoSProfile
 import yaml
 
 NODE_NAME = RECORDER
 #: Key of the merged configuration in the bag's metadata custom_data.
 CUSTOM_DATA_KEY = 'hydroservo_config'
+#: History depth of the recorder's subscriptions of the 1 kHz topics: 1 s of samples.
+RECORDER_DEPTH = 1000
 
 
 def topic_list(text: str) -> list[str]:
@@ -71,6 +87,20 @@ def topic_list(text: str) -> list[str]:
         raise ParameterError(f'parameter topics = {text!r}: not in the topic table: '
                              f'{", ".join(unknown)}; allowed: {", ".join(table)}')
     return list(dict.fromkeys(names))
+
+
+def subscription_qos(topic: str) -> QoSProfile:
+    """Return the QoS of the recorder's subscription of ``topic``.
+
+    The table's (:func:`~hydroservo_ros.nodes.common.qos_for`), but keep last
+    ``RECORDER_DEPTH`` on the 1 kHz streams (sensors, references, valve commands); /diagnostics
+    and /hydroservo/config keep the table's depth.
+    """
+    qos = qos_for(topic, subscriber=True)
+    if topic in (topics.CONFIG, topics.DIAGNOSTICS):
+        return qos
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=RECORDER_DEPTH,
+                      reliability=qos.reliability, durability=qos.durability)
 
 
 def bag_qos(topic: str) -> Any:
@@ -112,16 +142,19 @@ class RecorderNode(BenchNode):
         table = topics.all_topics(AXES)
         types = messages.MessageTypes.from_ros()
         self._connections: dict[str, Any] = {}
-        self._counts = dict.fromkeys(self.topics, 0)
-        self._window = dict.fromkeys(self.topics, 0)
+        # One [count] list per topic: the callback's only bookkeeping is one increment.
+        self._counts = {topic: [0] for topic in self.topics}
+        self._window_start = dict.fromkeys(self.topics, 0)
         self._configs: dict[str, str] = {}
+        use_sim_time = self.get_parameter('use_sim_time').value
+        self._receive_ns = (lambda: now_ns(self)) if use_sim_time else time.time_ns
         for topic in self.topics:
             msgtype = table[topic]
             self._connections[topic] = self._writer.add_connection(
                 topic, msgtype, typestore=self._typestore,
                 offered_qos_profiles=[bag_qos(topic)])
             self.create_subscription(types.get(msgtype), topic, self._callback(topic),
-                                     qos_for(topic, subscriber=True), raw=True)
+                                     subscription_qos(topic), raw=True)
         if topics.CONFIG not in self._connections:
             self._connections[topics.CONFIG] = None   # merged config only, see on_shutdown
         self._started_ns = now_ns(self)
@@ -141,20 +174,39 @@ class RecorderNode(BenchNode):
                                                  self._publish_diagnostics)
         self._params = params
 
+    def make_executor(self) -> Executor:
+        """Return rclpy's EventsExecutor (see the module docstring), else the default one."""
+        try:
+            from rclpy.experimental import EventsExecutor
+        except ImportError:   # an rclpy without it: record with the SingleThreadedExecutor
+            self.get_logger().warning('rclpy.experimental.EventsExecutor is not available: '
+                                      'the SingleThreadedExecutor may drop samples at 1 kHz')
+            return super().make_executor()
+        return EventsExecutor(context=self.context)
+
     def _callback(self, topic: str):
         connection = self._connections[topic]
         write = self._writer.write
-        is_config = topic == topics.CONFIG
+        receive_ns = self._receive_ns
+        counter = self._counts[topic]
 
-        def callback(data: bytes) -> None:
-            if self._closed:
-                return
-            write(connection, now_ns(self), bytes(data))
-            self._counts[topic] += 1
-            self._window[topic] += 1
-            if is_config:
-                self._remember_config(bytes(data))
+        if topic == topics.CONFIG:
+            def config_callback(data: bytes) -> None:
+                if not self._closed:
+                    write(connection, receive_ns(), data)
+                    counter[0] += 1
+                    self._remember_config(data)
+            return config_callback
+
+        def callback(data: bytes) -> None:   # the 1 kHz path: keep it this short
+            if not self._closed:
+                write(connection, receive_ns(), data)
+                counter[0] += 1
         return callback
+
+    def counts(self) -> dict[str, int]:
+        """Return the number of messages written so far, by topic."""
+        return {topic: counter[0] for topic, counter in self._counts.items()}
 
     def _remember_config(self, data: bytes) -> None:
         try:
@@ -197,14 +249,16 @@ class RecorderNode(BenchNode):
         return yaml.safe_dump(doc, sort_keys=False)
 
     def _publish_diagnostics(self) -> None:
-        silent = [t for t, n in self._window.items() if n == 0 and t != topics.CONFIG]
+        counts = self.counts()
+        silent = [t for t, n in counts.items()
+                  if n == self._window_start[t] and t != topics.CONFIG]
         self._diagnostics.publish([messages.DiagnosticStatusData(
             level=messages.WARN if silent else messages.OK,
             name=f'{self.get_name()}: bag', hardware_id='recorder',
             message=(f'no messages on {len(silent)} topics' if silent else 'recording'),
-            values={'bag': str(self.path), 'messages': str(sum(self._counts.values())),
+            values={'bag': str(self.path), 'messages': str(sum(counts.values())),
                     'silent_topics': ' '.join(silent)})])
-        self._window = dict.fromkeys(self._window, 0)
+        self._window_start = counts
 
     def close(self) -> None:
         """Write the merged configuration and close the bag (idempotent)."""
@@ -226,7 +280,7 @@ class RecorderNode(BenchNode):
                 self._writer.set_custom_data(CUSTOM_DATA_KEY, text)
         finally:
             self._writer.close()
-        total = sum(self._counts.values())
+        total = sum(self.counts().values())
         self.get_logger().info(f'bag closed: {self.path} ({total} messages)')
 
     def on_shutdown(self) -> None:
