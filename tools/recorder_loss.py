@@ -15,6 +15,10 @@
 """Measure how many /<axis>/position samples the recorder node loses in a closed-loop run.
 
     .venv/bin/python tools/recorder_loss.py [--duration 20] [--axis compression]
+        [--recorder FILE]
+
+``--recorder FILE`` runs another recorder module as the recorder (``python FILE``), e.g. the
+one before the fix: ``git show b23554a:hydroservo_ros/nodes/recorder.py > /tmp/old.py``.
 
 Starts plant_sim, reference, smc_controller and recorder as real processes with the shipped
 parameter files (Fast DDS over shared memory only, a random ROS_DOMAIN_ID), and a plain rclpy
@@ -59,7 +63,11 @@ def _env() -> dict[str, str]:
 
 
 def _start(argv: list[str], log: Path, env: dict[str, str]) -> subprocess.Popen:
-    return subprocess.Popen([str(BIN / argv[0]), *argv[1:]], stdin=subprocess.DEVNULL,
+    if argv[0].endswith('.py'):
+        argv = [sys.executable, *argv]
+    else:
+        argv = [str(BIN / argv[0]), *argv[1:]]
+    return subprocess.Popen(argv, stdin=subprocess.DEVNULL,
                             stdout=open(log, 'wb'), stderr=subprocess.STDOUT, env=env,
                             start_new_session=True)
 
@@ -104,6 +112,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     parser.add_argument('--duration', type=float, default=20.0)
     parser.add_argument('--axis', default='compression')
+    parser.add_argument('--recorder', default='recorder', metavar='FILE',
+                        help='recorder to run: the console script (default) or a .py file')
     args = parser.parse_args(argv)
     env = _env()
     os.environ.update({k: env[k] for k in ('FASTDDS_BUILTIN_TRANSPORTS', 'ROS_DOMAIN_ID',
@@ -127,7 +137,7 @@ def main(argv: list[str] | None = None) -> int:
         'smc_controller': _start(['smc_controller', '--ros-args', '--params-file',
                                   str(CONFIG / 'smc_controller.yaml')],
                                  work / 'smc_controller.log', env),
-        'recorder': _start(['recorder', '--ros-args', '--params-file',
+        'recorder': _start([args.recorder, '--ros-args', '--params-file',
                             str(CONFIG / 'recorder.yaml'), '-p', f'output:={bag}'],
                            work / 'recorder.log', env),
     }
