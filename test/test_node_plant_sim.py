@@ -40,6 +40,7 @@ pytest.importorskip('rclpy')
 BENCH = CONFIG / 'bench.yaml'
 YAML = CONFIG / 'plant_sim.yaml'
 PERIOD_NS = 1_000_000
+NS = 1_000_000_000
 
 
 def _node(ros, **params):
@@ -250,10 +251,19 @@ def test_a_stall_is_skipped_and_reported(ros, processes):
     assert np.max(np.diff(stamps)) >= 0.45e9
     assert 0 <= time.time_ns() - stamps[-1] < 0.5e9
     assert 'stall of' in proc.output()
+    start = len(diagnostics)
     sim = _latest_statuses(ros, diagnostics, 'simulation')['simulation']
-    assert 0.35 <= float(sim['values']['skipped_time_total_s']) < 5.0
+    skipped = float(sim['values']['skipped_time_total_s'])
+    assert 0.35 <= skipped < 5.0
     assert int(sim['values']['late_ticks_total']) >= 1
     assert float(sim['values']['worst_lag_total_s']) >= 0.45
+    # Late ticks integrate every period they missed (catch-up): simulated plus skipped time
+    # covers the clock time since the first sample the probe got (the node may have run
+    # before), to the lateness of the last tick.
+    header = diagnostics[start:][-1].header
+    elapsed = (header.stamp.sec * NS + header.stamp.nanosec - stamps[0]) * 1e-9
+    total = float(sim['values']['simulated_time_s']) + skipped
+    assert total >= elapsed - 0.15, (total, elapsed)
 
 
 def test_invalid_updates_are_refused_with_the_reason(ros):
