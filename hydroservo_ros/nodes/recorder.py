@@ -40,8 +40,10 @@ Keeping every sample
     or 10: a scheduling gap of the recorder shorter than that loses nothing. The node spins
     with rclpy's EventsExecutor (the executor in C++: a fraction of the SingleThreadedExecutor's
     cost per message) and the callback does nothing but hand the serialized bytes to the
-    writer, stamped with the system clock (``time.time_ns``, the clock ``ros2 bag record``
-    uses; the node clock when ``use_sim_time`` is set at start-up).
+    writer, stamped with the system clock (``time.time_ns``, as ``ros2 bag record`` without
+    ``--use-sim-time``; the node clock when ``use_sim_time`` is set at start-up). Measured with
+    tools/recorder_loss.py: in the closed loop the recorder now keeps every position sample a
+    plain rclpy subscriber next to it gets (before: 12-20 % of them were missing).
 
 Stopping: SIGINT or SIGTERM (``ros2 launch`` sends SIGINT) closes the bag cleanly.
 """
