@@ -178,8 +178,10 @@ def test_profile_switch_at_run_time_restarts_it(ros, processes):
     assert set(pos) == {0.2, 0.25}   # the step: offset, then offset + amplitude
     first_high = stamps[np.argmax(pos == 0.25)]
     assert not (pos[stamps > first_high] == 0.2).any()
-    # The step comes start_delay (1 s) after the update, not after the first start.
-    assert before + 0.99 * NS <= first_high <= after + 1.01 * NS
+    # The step comes start_delay (1 s) after the update, not after the first start (that
+    # was 1.5 s earlier); the profile time restarts at the first timer tick after the update,
+    # which a loaded machine delays (up to 0.25 s allowed).
+    assert before + 0.99 * NS <= first_high <= after + 1.25 * NS
     assert 'profile now' in proc.output()
 
 

@@ -28,13 +28,17 @@ period; a factor because the real loop has a transport delay and jitter the lock
 not; test_launch_sim.py checks the same through sim.launch.py); and the recorder kept every
 position sample the plain subscriber got (by stamp, over the span of the bag).
 
-The tracking comparison is skipped, with the numbers, when plant_sim had to skip more than
-``MAX_SKIPPED`` of simulated time (its process stalled longer than ``max_catch_up``, as its
-/diagnostics in the bag say): a machine that cannot give the simulator real time leaves no
-real-time loop able to track, whatever the code.
+The tracking comparison is skipped, with the numbers, when the bag shows the loop did not
+run at its rate (a position sample in fewer than ``MIN_RATE`` of the 1 ms periods of the
+window, or fewer commands than that fraction of the samples): on a machine that cannot give
+the simulator and the controller real time, a late tick of plant_sim integrates several
+periods and publishes once, and the sliding-mode loop then runs at a fraction of its rate,
+which is not the loop the lockstep run computes.
 """
 
 import dataclasses
+import os
+import random
 import signal
 
 from hydroservo_ros import topics
@@ -58,8 +62,9 @@ CONTROLLER = 'smc_ff_sigmoid'   # the catalog name of smc_controller.yaml (varia
 DURATION = 10.0                 # s of the profile compared with the lockstep run
 SKIP_START = 0.2                # s after the first reference (controller recovery_time 0.1 s)
 RATIO = 2.0
-#: Largest simulated time plant_sim may skip (stalls of its process) for the comparison [s].
-MAX_SKIPPED = 0.2
+#: Smallest fraction of the 1 kHz periods with a sample (and of samples with a command) for
+#: the tracking comparison (the recorder keeps every sample, test below).
+MIN_RATE = 0.9
 NS = 1_000_000_000
 
 
@@ -77,6 +82,11 @@ def loop(tmp_path_factory):
     from std_msgs.msg import Float64
     tmp = tmp_path_factory.mktemp('sim_loop')
     bag = tmp / 'bag'
+    # A domain of its own, outside conftest.py's 1-100: other test sessions on the machine
+    # (random domains in 1-100) run plant_sim and controllers too, and one in the same domain
+    # would join this loop. The processes inherit it; restored afterwards.
+    session_domain = os.environ['ROS_DOMAIN_ID']
+    os.environ['ROS_DOMAIN_ID'] = str(random.SystemRandom().randint(101, 232))
     ros = RosGraph()
     procs = {}
     try:
@@ -110,19 +120,34 @@ def loop(tmp_path_factory):
         for proc in procs.values():
             proc.close()
         ros.close()
+        os.environ['ROS_DOMAIN_ID'] = session_domain
 
 
-def _bag_stamps(bag, topic):
-    """Return the header stamps [ns] of the messages on ``topic`` in ``bag`` (rosbags)."""
+def _bag_times(bag, topic):
+    """Return the bag (receive) timestamps [ns] of the messages on ``topic`` in ``bag``."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import get_typestore, Stores
+    with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
+        conns = [c for c in reader.connections if c.topic == topic]
+        return [t for _, t, _ in reader.messages(connections=conns)]
+
+
+def _bag_rows(bag, topic):
+    """Return (header stamp, bag timestamp) [ns] of the messages on ``topic`` (rosbags)."""
     from rosbags.highlevel import AnyReader
     from rosbags.typesys import get_typestore, Stores
     out = []
     with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
         conns = [c for c in reader.connections if c.topic == topic]
-        for conn, _, raw in reader.messages(connections=conns):
+        for conn, t, raw in reader.messages(connections=conns):
             stamp = reader.deserialize(raw, conn.msgtype).header.stamp
-            out.append(stamp.sec * NS + stamp.nanosec)
+            out.append((stamp.sec * NS + stamp.nanosec, t))
     return out
+
+
+def _bag_stamps(bag, topic):
+    """Return the header stamps [ns] of the messages on ``topic`` in ``bag``."""
+    return [s for s, _ in _bag_rows(bag, topic)]
 
 
 def test_every_process_exits_cleanly_with_its_final_message(loop):
@@ -137,29 +162,31 @@ def test_every_process_exits_cleanly_with_its_final_message(loop):
     assert loop['commands'] and loop['commands'][-1].data == 0.0
 
 
-def _plant_sim_skipped(bag):
-    """Return plant_sim's last skipped_time_total_s [s] from the bag's /diagnostics."""
-    from rosbags.highlevel import AnyReader
-    from rosbags.typesys import get_typestore, Stores
-    skipped = None
-    with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
-        conns = [c for c in reader.connections if c.topic == topics.DIAGNOSTICS]
-        for conn, _, raw in reader.messages(connections=conns):
-            for status in reader.deserialize(raw, conn.msgtype).status:
-                if status.name == 'plant_sim: simulation':
-                    values = {kv.key: kv.value for kv in status.values}
-                    skipped = float(values['skipped_time_total_s'])
-    assert skipped is not None, 'no plant_sim diagnostics in the bag'
-    return skipped
+def _loop_rate(bag):
+    """Return (positions, commands) in the profile window of the bag, from its messages.
+
+    The window: the DURATION s of header stamps from the first reference on; the commands
+    (no header) are counted by receive time between the first and last position of it.
+    """
+    ref = _bag_rows(bag, topics.reference(AXIS))
+    pos = [(s, t) for s, t in _bag_rows(bag, topics.position(AXIS))
+           if ref and ref[0][0] <= s <= ref[0][0] + DURATION * NS]
+    if not pos:
+        return 0, 0
+    commands = [t for t in _bag_times(bag, topics.valve_cmd(AXIS)) if pos[0][1] <= t <= pos[-1][1]]
+    return len(pos), len(commands)
 
 
 def test_closed_loop_tracks_like_the_lockstep_run(loop):
-    skipped = _plant_sim_skipped(loop['bag'])
-    if skipped > MAX_SKIPPED:
-        # Not a pass: the machine could not give the simulator real time (it skipped
-        # simulated time, see plant_sim's docstring), so no real-time loop can track.
-        pytest.skip(f'plant_sim skipped {skipped:.2f} s of simulated time (stalls longer than '
-                    f'max_catch_up): the machine is too loaded for a real-time comparison')
+    positions, commands = _loop_rate(loop['bag'])
+    if positions < MIN_RATE * DURATION * 1000.0 or commands < MIN_RATE * positions:
+        # Not a pass: the machine did not give the loop its 1 kHz (plant_sim published a
+        # sample in fewer periods, or the controller answered fewer samples), and a
+        # sliding-mode loop sampled slower is not the loop being compared.
+        pytest.skip(f'the loop did not run at its 1 kHz: {positions} position samples and '
+                    f'{commands} commands in the {DURATION:g} s window (wanted '
+                    f'{MIN_RATE:.0%} of {DURATION * 1000:.0f}): the machine is too loaded for a '
+                    'real-time comparison')
     record = read_bag(loop['bag'])
     rec = record.axes[AXIS]
     assert rec.controller == CONTROLLER
