@@ -69,6 +69,9 @@ def _writers(ros):
     writers = [ros.publisher(t, types.get(t, FluidPressure)) for t in FED]
     assert ros.spin_until(lambda: all(w.get_subscription_count() >= 1 for w in writers),
                           timeout=30.0), 'the recorder did not match the probe'
+    # The writer side matching first is not the reader side matching too: a best-effort
+    # message before that is dropped at the reader. Give the recorder's side time.
+    ros.spin_for(1.0)
     return writers
 
 
