@@ -41,7 +41,7 @@ os.environ['FASTDDS_BUILTIN_TRANSPORTS'] = 'SHM'
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ.pop('ROS_LOCALHOST_ONLY', None)           # deprecated in Jazzy; the range above rules
 os.environ.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
-os.environ['ROS_DOMAIN_ID'] = str(random.SystemRandom().randint(1, 100))
+os.environ['ROS_DOMAIN_ID'] = str(random.SystemRandom().randint(1, 232))  # all valid on Linux
 os.environ['RCUTILS_COLORIZED_OUTPUT'] = '0'
 os.environ.setdefault('ROS_LOG_DIR', os.path.join(os.environ.get('TMPDIR', '/tmp'),
                                                   f'hydroservo-test-ros-log-{os.getpid()}'))
