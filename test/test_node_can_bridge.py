@@ -105,12 +105,19 @@ def send_command(ros, axis, value):
 
 
 def drive(ros, seconds, **commands):
-    """Publish ``commands`` (axis=value) about once per tick for ``seconds``, spinning."""
+    """Publish ``commands`` (axis=value) about once per tick for ``seconds``, spinning.
+
+    Returns the wall time (time.time, the virtual bus' clock) just before the last publish:
+    the node cannot have received the last command earlier.
+    """
     end = time.monotonic() + seconds
+    last = time.time()
     while time.monotonic() < end:
+        last = time.time()
         for axis, value in commands.items():
             send_command(ros, axis, value)
         ros.spin_for(PERIOD)
+    return last
 
 
 def ignore_commands(ros, node, count, value):
@@ -387,8 +394,7 @@ def test_stopping_commands_gives_neutral_after_command_timeout_with_a_warning_on
     try:
         assert lc.change('configure') and lc.change('activate')
         command_inputs(ros)
-        drive(ros, 0.1, compression=0.4)
-        last_command = time.time()             # the virtual bus stamps frames with time.time
+        last_command = drive(ros, 0.1, compression=0.4)   # the bus stamps with time.time
         ros.spin_for(timeout + 0.3)
         frames = command_frames(codec, drain(rx), 'compression')
         seen = [(msg.timestamp, v) for msg, v in frames]
