@@ -1,10 +1,12 @@
 # ROS 2 parameter file of the smc_controller node: the sliding-mode controllers of paper
-# section 4, hydroservo_ros.control.smc.SmcParams. The catalog names smc, smc_ff and
-# smc_ff_sigmoid load this file and set `variant` to classic, feedforward and sigmoid.
+# section 4, hydroservo_ros.control.smc.SmcParams. The catalog names smc, smc_ff,
+# smc_ff_sigmoid and smc_st load this file and set `variant` to classic, feedforward, sigmoid
+# and super_twisting.
 # Units are SI. Write floats with a signed exponent (1.0e+5): PyYAML reads 1.0e5 as a string.
 smc_controller:
   ros__parameters:
-    variant: sigmoid               # classic: eq (37); feedforward: eq (39); sigmoid: eq (29)+(34)
+    variant: sigmoid               # classic: eq (37); feedforward: eq (39); sigmoid: eq (29)+(34);
+                                   # super_twisting: second-order SMC (section 6, ref. [22])
     h_ratio: approx                # approx: H0/H1 = A1/Phi1 (eq 40); exact: eq (21)
     kp: 4.5                        # 1/m, eq (38)
     ks: 6.7e-2                     # switching gain (units of nu = f(x_v)), eq (38)
@@ -31,6 +33,13 @@ smc_controller:
     deadzone_pos: 0.23             # d_z+ (condition 33, smc-bounds)
     deadzone_neg: -0.25            # d_z- (condition 33, smc-bounds)
     command_limit: 1.0             # admissible valve command range [-1, 1]
+    # Super-twisting (variant super_twisting, docs/controllers.md): nu = kp e + k1 |e|^(1/2)
+    # sign(e) + v + (H0/H1) v_ff, dv/dt = k2 sign(e), implicit Euler step.
+    st_k1: 1.0                     # nu per m^(1/2)
+    st_k2: 1.0                     # nu per s
+    st_integrator_limit: 0.5       # bound of |v| (units of nu)
+    st_error_band: 1.0e-4          # m, v holds while |e| <= band (dead-zone handling)
+    st_discretization: implicit    # implicit (Brogliato et al. 2020) | explicit (forward Euler)
     # -- Node-level keys of the ROS node (hydroservo_ros.nodes.options.ControllerNodeOptions;
     # the lockstep loaders skip them). The node's other options (control_period,
     # recovery_time, auto_reset, diagnostics_period) keep their defaults unless set with -p;

@@ -12,11 +12,11 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""The paper's controllers for the registry: linear, smc, smc_ff and smc_ff_sigmoid.
+"""The controllers for the registry: linear, smc, smc_ff, smc_ff_sigmoid and smc_st.
 
 Each factory loads the law's parameters from a ROS parameter file (the shipped
 config/linear_controller.yaml or config/smc_controller.yaml unless another path is given); the
-three sliding-mode names share one file and differ only by ``variant``. The controllers use
+four sliding-mode names share one file and differ only by ``variant``. The controllers use
 their own plant constants from those files, never the bench's: the bench argument of the
 factories is ignored on purpose.
 """
@@ -42,7 +42,8 @@ SMC_CONFIG = 'smc_controller.yaml'
 ROS_BUILTIN_KEYS = frozenset({'use_sim_time'})
 
 #: Sliding-mode variant of each catalog name.
-SMC_VARIANTS = {'smc': 'classic', 'smc_ff': 'feedforward', 'smc_ff_sigmoid': 'sigmoid'}
+SMC_VARIANTS = {'smc': 'classic', 'smc_ff': 'feedforward', 'smc_ff_sigmoid': 'sigmoid',
+                'smc_st': 'super_twisting'}
 
 
 def load_law_params(cls: type[T], path: str | Path, node_name: str) -> T:
@@ -101,4 +102,7 @@ def entries() -> list[ControllerEntry]:
                         _smc_factory('smc_ff'), SMC_CONFIG),
         ControllerEntry('smc_ff_sigmoid', 'sliding mode with feed-forward and sigmoid, eqs (29), '
                         '(34)', _smc_factory('smc_ff_sigmoid'), SMC_CONFIG),
+        ControllerEntry('smc_st', 'super-twisting (second-order) sliding mode with the '
+                        'feed-forward of eqs (39)-(40), implicit discretization',
+                        _smc_factory('smc_st'), SMC_CONFIG),
     ]

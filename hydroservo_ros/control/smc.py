@@ -53,29 +53,37 @@ import numpy as np
 
 NODE_NAME = 'smc_controller'
 
-VARIANTS = ('classic', 'feedforward', 'sigmoid')
+VARIANTS = ('classic', 'feedforward', 'sigmoid', 'super_twisting')
 H_RATIOS = ('approx', 'exact')
+ST_DISCRETIZATIONS = ('implicit', 'explicit')
 
 # Parameter vector of the law.
 (P_VARIANT, P_H_EXACT, P_KP, P_KS, P_EPS, P_TAU_FF, P_A1, P_A2, P_L1P, P_L1N, P_L2P, P_L2N,
- P_TANK, P_DP_MIN, P_STROKE, P_V10, P_V20, P_U_MAX, P_PERIOD) = range(19)
-PARAM_SIZE = 19
+ P_TANK, P_DP_MIN, P_STROKE, P_V10, P_V20, P_U_MAX, P_PERIOD, P_ST_K1, P_ST_K2, P_ST_VMAX,
+ P_ST_IMPLICIT, P_ST_BAND) = range(24)
+PARAM_SIZE = 24
 
 #: Values of p[P_VARIANT].
-CLASSIC, FEEDFORWARD, SIGMOID = 0, 1, 2
+CLASSIC, FEEDFORWARD, SIGMOID, SUPER_TWISTING = 0, 1, 2, 3
 
-# State vector of the law (S_FAULT is kinds.FAULT).
-S_FAULT, S_INIT, S_R_PREV, S_V_FF = range(4)
-STATE_SIZE = 4
+# State vector of the law (S_FAULT is kinds.FAULT). S_ST_V: the super-twisting integrator v
+# [nu]; S_ST_DIR: sign of the last flow command (branch of H0/H1 for the implicit step).
+S_FAULT, S_INIT, S_R_PREV, S_V_FF, S_ST_V, S_ST_DIR = range(6)
+STATE_SIZE = 6
+
+#: Catalog name of each variant.
+CATALOG_NAMES = {'classic': 'smc', 'feedforward': 'smc_ff', 'sigmoid': 'smc_ff_sigmoid',
+                 'super_twisting': 'smc_st'}
 
 
 @dataclass(frozen=True)
 class SmcParams:
     """Gains, variant and plant knowledge of the sliding-mode controllers (paper section 4)."""
 
-    variant: str = param('sigmoid', '-', 'paper eqs (37), (39), (29)',
+    variant: str = param('sigmoid', '-', 'paper eqs (37), (39), (29); section 6 (ref. [22])',
                          'classic: eq (37); feedforward: eq (39); sigmoid: eq (29) with the '
-                         'sigmoid of eq (34)', choices=VARIANTS)
+                         'sigmoid of eq (34); super_twisting: second-order SMC with the '
+                         'feed-forward of eqs (39)-(40)', choices=VARIANTS)
     h_ratio: str = param('approx', '-', 'paper eqs (40), (21)',
                          'feed-forward ratio H0/H1: approx = A1/Phi1 (eq 40), exact = eq (21)',
                          choices=H_RATIOS)
@@ -123,6 +131,25 @@ class SmcParams:
     command_limit: float = param(1.0, '', 'paper section 4 (admissible range [-1, 1])',
                                  'saturation of the valve command after Psi', low=0.1,
                                  high=1.0)
+    st_k1: float = param(1.0, 'nu/m^0.5', 'tuned (docs/controllers.md, super-twisting)',
+                         'super-twisting gain k1 of k1 |e|^(1/2) sign(e)', low=0.0,
+                         high=1.0e4)
+    st_k2: float = param(1.0, 'nu/s', 'tuned (docs/controllers.md, super-twisting)',
+                         'super-twisting integral gain k2 of dv/dt = k2 sign(e)', low=0.0,
+                         high=1.0e6)
+    st_integrator_limit: float = param(
+        0.5, '', 'assumed (a few times f(d_z) and the feed-forward error)',
+        'bound of |v|, the super-twisting integrator (units of nu)', low=0.0, high=10.0)
+    st_error_band: float = param(
+        1.0e-4, 'm', 'assumed (dead-zone handling, docs/controllers.md)',
+        'the super-twisting integrator holds while |e| <= this band: the dead zone makes the '
+        'valve unable to produce flows below f(d_z), so exact convergence would be a limit '
+        'cycle across the dead zone', low=0.0, high=0.01)
+    st_discretization: str = param(
+        'implicit', '-', 'Brogliato, Polyakov, Efimov, IEEE TAC 65(8), 2020',
+        'implicit: implicit Euler step of the super-twisting law (converges in discrete '
+        'time, no numerical chattering); explicit: forward Euler (for comparison)',
+        choices=ST_DISCRETIZATIONS)
 
     def validate(self, prefix: str) -> None:
         """Check that the rod annulus is smaller than the piston."""
@@ -157,6 +184,11 @@ def pack(params: SmcParams, control_period: float) -> np.ndarray:
     p[P_V20] = params.dead_volume_rod
     p[P_U_MAX] = params.command_limit
     p[P_PERIOD] = control_period
+    p[P_ST_K1] = params.st_k1
+    p[P_ST_K2] = params.st_k2
+    p[P_ST_VMAX] = params.st_integrator_limit
+    p[P_ST_IMPLICIT] = 1.0 if params.st_discretization == 'implicit' else 0.0
+    p[P_ST_BAND] = params.st_error_band
     return p
 
 
@@ -209,12 +241,55 @@ def h_ratio(p, x: float, direction: float, p1: float, p2: float, pump: float) ->
 
 
 @njit
+def super_twisting_step(sigma: float, v: float, k1: float, k2: float, h: float,
+                        implicit: bool):
+    """One step of the super-twisting law u = k1 |sigma|^(1/2) sign(sigma) + v, v' = k2 sign.
+
+    For the nominal loop sigma' = -u (u reduces sigma), sampled with period h.
+
+    * implicit (Brogliato, Polyakov, Efimov, IEEE TAC 65(8), 2020): u_k is the value at the
+      *next* state, u_k = k1 |sigma_{k+1}|^(1/2) sign(sigma_{k+1}) + v_{k+1},
+      v_{k+1} = v_k + h k2 Sign(sigma_{k+1}), sigma_{k+1} = sigma_k - h u_k, with Sign the
+      set-valued sign. In closed form, with w = sigma_k - h v_k: if |w| <= h^2 k2 then
+      sigma_{k+1} = 0 and u_k = v_{k+1} = sigma_k / h; else sigma_{k+1} = sign(w) r^2 with
+      r = (-h k1 + sqrt(h^2 k1^2 + 4 (|w| - h^2 k2))) / 2. The nominal discrete loop reaches
+      sigma = 0 in finite time and stays there (no numerical chattering), for any h > 0.
+    * explicit: forward Euler, u_k = k1 |sigma_k|^(1/2) sign(sigma_k) + v_k,
+      v_{k+1} = v_k + h k2 sign(sigma_k) (chatters at the sampling rate on the surface).
+
+    Args:
+        sigma: Sliding variable sigma_k.
+        v: Integrator v_k.
+        k1: Gain of the square-root term (units of u per sigma^(1/2)).
+        k2: Gain of the integrator (units of u per second).
+        h: Sampling period [s].
+        implicit: Implicit (True) or explicit (False) discretization.
+
+    Returns:
+        (u_k, v_{k+1}).
+    """
+    if not implicit:
+        sg = sign(sigma)
+        return k1 * math.sqrt(abs(sigma)) * sg + v, v + h * k2 * sg
+    w = sigma - h * v
+    band = h * h * k2
+    if abs(w) <= band:
+        u = sigma / h
+        return u, u
+    sg = sign(w)
+    a = abs(w) - band
+    r = 0.5 * (-h * k1 + math.sqrt(h * h * k1 * k1 + 4.0 * a))
+    v_next = v + h * k2 * sg
+    return k1 * r * sg + v_next, v_next
+
+
+@njit
 def smc_law(p, s, t, meas, ref_pos, ref_vel):
-    """Sliding-mode law (37), (39) or (29)+(34), mapped to the valve by Psi (eq 35).
+    """Sliding-mode law (37), (39), (29)+(34) or super-twisting, mapped to the valve by Psi.
 
     Args:
         p: Parameter vector (see :func:`pack`).
-        s: State vector (fault, init, r_prev, v_ff).
+        s: State vector (fault, init, r_prev, v_ff, st_v, st_dir).
         t: Time [s] (unused).
         meas: (position [m], P1, P2, pump [Pa], load force [N]).
         ref_pos: Reference position x^0 [m].
@@ -227,12 +302,17 @@ def smc_law(p, s, t, meas, ref_pos, ref_vel):
     if s[S_INIT] == 0.0:
         s[S_R_PREV] = ref_pos
         s[S_V_FF] = 0.0
+        s[S_ST_V] = 0.0
+        s[S_ST_DIR] = 1.0
         s[S_INIT] = 1.0
     v_ff = derivative_step(s[S_V_FF], s[S_R_PREV], ref_pos, p[P_TAU_FF], p[P_PERIOD])
     s[S_V_FF] = v_ff
     s[S_R_PREV] = ref_pos
     e = ref_pos - x
     variant = p[P_VARIANT]
+    u_max = p[P_U_MAX]
+    if variant == SUPER_TWISTING:
+        return _super_twisting(p, s, x, e, v_ff, meas, u_max)
     if variant == SIGMOID:
         switch = sigmoid(e, p[P_EPS])
     else:
@@ -240,7 +320,36 @@ def smc_law(p, s, t, meas, ref_pos, ref_vel):
     nu = p[P_KP] * e + p[P_KS] * switch
     if variant != CLASSIC:
         nu += h_ratio(p, x, v_ff, meas[1], meas[2], meas[3]) * v_ff
-    u_max = p[P_U_MAX]
+    return min(max(psi(nu), -u_max), u_max)
+
+
+@njit
+def _super_twisting(p, s, x, e, v_ff, meas, u_max):
+    """nu = kp e + u_st + (H0/H1) v_ff, u_st the super-twisting term on sigma = (H0/H1) e.
+
+    With the feed-forward, e' = -(H1/H0) (kp e + u_st) + (H1/H0) w (eq 26), so in
+    sigma = (H0/H1) e the loop is sigma' = -u_st + w - kp e as the super-twisting step
+    assumes; k1 |e|^(1/2) = k1 (H1/H0)^(1/2) |sigma|^(1/2). Anti-windup: v is held when the
+    command is saturated and the step would push it further, and clamped to the limit.
+    """
+    period = p[P_PERIOD]
+    ff_ratio = h_ratio(p, x, v_ff, meas[1], meas[2], meas[3])
+    st_ratio = h_ratio(p, x, s[S_ST_DIR], meas[1], meas[2], meas[3])
+    sigma = st_ratio * e
+    v = s[S_ST_V]
+    # Dead-zone handling: the integrator holds inside the error band (no limit cycle).
+    k2 = p[P_ST_K2] if abs(e) > p[P_ST_BAND] else 0.0
+    u_st, v_next = super_twisting_step(sigma, v, p[P_ST_K1] / math.sqrt(st_ratio), k2,
+                                       period, p[P_ST_IMPLICIT] != 0.0)
+    nu = p[P_KP] * e + u_st + ff_ratio * v_ff
+    cmd = psi(nu)
+    if (cmd >= u_max and v_next > v) or (cmd <= -u_max and v_next < v):
+        u_st -= v_next - v   # conditional integration: v frozen at saturation
+        nu -= v_next - v
+        v_next = v
+    vmax = p[P_ST_VMAX]
+    s[S_ST_V] = min(max(v_next, -vmax), vmax)
+    s[S_ST_DIR] = 1.0 if nu >= 0.0 else -1.0
     return min(max(psi(nu), -u_max), u_max)
 
 
@@ -258,6 +367,5 @@ class SmcController(KernelController):
     def __init__(self, params: SmcParams = SmcParams(), control_period: float = 1e-3) -> None:
         self.config = params
         self.control_period = control_period
-        self.name = {'classic': 'smc', 'feedforward': 'smc_ff',
-                     'sigmoid': 'smc_ff_sigmoid'}[params.variant]
+        self.name = CATALOG_NAMES[params.variant]
         super().__init__(pack(params, control_period), STATE_SIZE)

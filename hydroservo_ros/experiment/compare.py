@@ -56,6 +56,8 @@ from hydroservo_ros.model.parameters import BenchParams
 import numpy as np
 
 CONTROLLERS: tuple[str, ...] = ('linear', 'smc', 'smc_ff', 'smc_ff_sigmoid')
+#: Also accepted by --controllers: the laws beyond the paper (its section 6).
+EXTRA_CONTROLLERS: tuple[str, ...] = ('smc_st', 'linear_adaptive')
 PROFILE_NAMES: tuple[str, ...] = ('sine', 'step', 'trapezoid')
 DEFAULT_DURATION = 20.0
 DEFAULT_AXIS = 'compression'
@@ -292,7 +294,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help=f'length of each run [s] (default: {DEFAULT_DURATION:g})')
     parser.add_argument('--control-period', type=float, default=1e-3, metavar='S')
     parser.add_argument('--controllers', nargs='+', default=list(CONTROLLERS),
-                        choices=CONTROLLERS)
+                        choices=CONTROLLERS + EXTRA_CONTROLLERS)
     parser.add_argument('--profiles', nargs='+', default=list(PROFILE_NAMES),
                         choices=PROFILE_NAMES)
     parser.add_argument('--linear-config', type=Path, default=None, metavar='YAML',
@@ -312,7 +314,8 @@ def run(args: argparse.Namespace) -> int:
     try:
         bench = load_bench_or_default(args.bench)
         configs = {'linear': args.linear_config, 'smc': args.smc_config,
-                   'smc_ff': args.smc_config, 'smc_ff_sigmoid': args.smc_config}
+                   'smc_ff': args.smc_config, 'smc_ff_sigmoid': args.smc_config,
+                   'smc_st': args.smc_config, 'linear_adaptive': args.linear_config}
         results = run_comparison(bench, args.axis, args.duration, args.control_period,
                                  tuple(args.controllers), tuple(args.profiles), configs)
         write_results(results, args.out, not args.no_bags,

@@ -85,6 +85,7 @@ DEFAULT_GAINS: dict[str, tuple[str, ...]] = {
     'smc': ('kp', 'ks'),
     'smc_ff': ('kp', 'ks'),
     'smc_ff_sigmoid': ('kp', 'ks', 'epsilon'),
+    'smc_st': ('kp', 'st_k1', 'st_k2'),
     'linear': ('kp', 'kv', 'integral_time'),
     'proportional': ('kp',),
 }
@@ -92,10 +93,11 @@ DEFAULT_GAINS: dict[str, tuple[str, ...]] = {
 #: Node section of each controller family's parameter file.
 NODE_NAMES = {'linear': 'linear_controller', 'smc': 'smc_controller',
               'smc_ff': 'smc_controller', 'smc_ff_sigmoid': 'smc_controller',
-              'proportional': 'proportional'}
+              'smc_st': 'smc_controller', 'proportional': 'proportional'}
 #: Shipped parameter file of each controller family.
 CONFIG_FILES = {'linear': 'linear_controller.yaml', 'smc': 'smc_controller.yaml',
-                'smc_ff': 'smc_controller.yaml', 'smc_ff_sigmoid': 'smc_controller.yaml'}
+                'smc_ff': 'smc_controller.yaml', 'smc_ff_sigmoid': 'smc_controller.yaml',
+                'smc_st': 'smc_controller.yaml'}
 
 _CONSTRAINT = re.compile(r'^\s*(\w+)\s*<=\s*([-+0-9.eE]+)\s*$')
 
