@@ -266,11 +266,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--config', type=Path, default=None, metavar='YAML',
                         help='SMC parameter file (default: config/smc_controller.yaml)')
     parser.add_argument('--variant', default=None, choices=('classic', 'feedforward',
-                                                            'sigmoid'),
+                                                            'sigmoid', 'super_twisting'),
                         help="controller simulated for UB_dFp (default: the file's)")
     parser.add_argument('--settle', type=float, default=DEFAULT_SETTLE, metavar='S',
                         help='samples this long after a reference jump count as transient '
                         f'[s] (default: {DEFAULT_SETTLE:g})')
+    parser.add_argument('--super-twisting', action='store_true',
+                        help="also report Levant's gain conditions of the super-twisting law "
+                             '(st_k1, st_k2 of the file)')
     add_sweep_arguments(parser)
 
 
@@ -289,6 +292,9 @@ def run(args: argparse.Namespace) -> int:
         print(f'smc-bounds: {exc}', file=sys.stderr)
         return 2
     print(format_report(result, args.axis, args.settle))
+    if getattr(args, 'super_twisting', False):
+        print(format_super_twisting_report(evaluate_super_twisting(
+            bench, args.axis, args.config, args.settle)))
     if getattr(args, 'vary', None) is not None:
         return run_sweep(args, bench)
     ks = result['params'].ks
@@ -486,3 +492,164 @@ def run_sweep(args: argparse.Namespace, bench: BenchParams) -> int:
         return 2
     print(format_sweep_report(result, args.axis, args.settle))
     return 0 if result['params'].ks > result['uncertain']['ks_min'] else 1
+
+
+# --- Super-twisting gain conditions (``smc-bounds --super-twisting``) ------------------------
+#
+# Law (variant super_twisting): nu = kp e + u_st + (H0/H1)^ v_ff, u_st = k1 |e|^(1/2) sign(e)
+# + v, v' = k2 sign(e). By eq (26), with the feed-forward, e' = -(H1/H0) (kp e + u_st) +
+# (H1/H0) w, w = dF_p/dt / (beta H1) + (H0/H1) (dx^0/dt - v_ff) (the quantity of (31), in
+# units of nu). In the controller's coordinate sigma = (H0/H1)^ e this is
+# sigma' = -Gamma u_st + Gamma w, Gamma = (H1/H0) / (H1/H0)^ the ratio of the bench's input
+# gain to the controller's, and k1 |e|^(1/2) = k1 ((H1/H0)^)^(1/2) |sigma|^(1/2). With
+# |d(Gamma w)/dt| <= L and Gamma in [Gm, GM], Levant's sufficient conditions (A. Levant,
+# "Sliding order and sliding accuracy in sliding mode control", Int. J. Control 58(6), 1993;
+# in the form of Levant, Int. J. Control 76(9/10), 2003) for the super-twisting algorithm are
+#     k2 > L / Gm,   k1_sigma^2 >= 4 L GM (k2 + L) / (Gm^2 (Gm k2 - L)),
+# which for Gm = GM = 1 is the familiar k2 > L, k1^2 >= 4 L (k2 + L) / (k2 - L). L is estimated
+# the way (31) is: by simulating the bench in closed loop with the configured super-twisting
+# law over the reference set and differentiating w = dF_p/dt / (beta H1) sample to sample.
+# The dead zone makes w jump (the flow switches on at f(d_z)), so L is reported twice: over
+# the sustained samples, and with the samples near a dead-zone crossing of the command
+# excluded (the Lipschitz part the super-twisting algorithm can reject; the jumps are what the
+# integrator's error band handles, docs/controllers.md).
+
+#: Samples this close to a dead-zone crossing of the command are excluded from L [s].
+DEADZONE_GUARD = 0.02
+
+
+def super_twisting_gains(lipschitz: float, gamma_min: float = 1.0,
+                         gamma_max: float = 1.0, k2: float | None = None
+                         ) -> tuple[float, float]:
+    """Levant's sufficient super-twisting gains for a disturbance of slope ``lipschitz``.
+
+    Args:
+        lipschitz: L, bound of |d/dt (Gamma w)| (units of u per second).
+        gamma_min: Lower bound Gm > 0 of the input-gain ratio.
+        gamma_max: Upper bound GM >= Gm.
+        k2: The integral gain to evaluate the k1 condition at (None: 1.5 L / Gm).
+
+    Returns:
+        (k2_min, k1_min): k2 must exceed k2_min; k1 (in sigma units) must be at least k1_min
+        for the given k2 (inf when k2 <= k2_min).
+    """
+    if not (lipschitz >= 0.0 and 0.0 < gamma_min <= gamma_max):
+        raise ValueError(f'need L >= 0 and 0 < Gm <= GM, got {lipschitz!r}, {gamma_min!r}, '
+                         f'{gamma_max!r}')
+    k2_min = lipschitz / gamma_min
+    if k2 is None:
+        k2 = 1.5 * k2_min
+    if k2 <= k2_min:
+        return k2_min, math.inf
+    k1_sq = 4.0 * lipschitz * gamma_max * (k2 + lipschitz) / (
+        gamma_min ** 2 * (gamma_min * k2 - lipschitz))
+    return k2_min, math.sqrt(k1_sq)
+
+
+def deadzone_crossing_mask(t: np.ndarray, command: np.ndarray, dz_pos: float, dz_neg: float,
+                           guard: float = DEADZONE_GUARD) -> np.ndarray:
+    """Mark the samples within ``guard`` s of the command entering or leaving the dead zone."""
+    region = np.where(command >= dz_pos, 1, np.where(command <= dz_neg, -1, 0))
+    change = np.flatnonzero(np.diff(region) != 0) + 1
+    mask = np.zeros(t.size, dtype=bool)
+    for k in change:
+        mask |= np.abs(t - t[k]) <= guard
+    return mask
+
+
+def super_twisting_profile(bench: BenchParams, axis: str, record: AxisRecord, params,
+                           settle: float) -> dict:
+    """Slope of w = dF_p/dt / (beta H1) and the input-gain ratio on one simulated run."""
+    from hydroservo_ros.control import smc
+
+    p = L.pack_axis(bench, axis)
+    n = record.t.size
+    rate, h0, h1 = np.empty(n), np.empty(n), np.empty(n)
+    force_rate_and_h(p, np.ascontiguousarray(record.state),
+                     np.ascontiguousarray(record.command), rate, h0, h1)
+    w = rate / (p[L.BETA] * h1)
+    dt = float(record.t[1] - record.t[0])
+    slope = np.zeros(n)
+    slope[1:] = np.abs(np.diff(w)) / dt
+    cp = smc.pack(params, dt)
+    meas = record.measurement
+    ratio = np.array([smc.h_ratio(cp, meas[k, 0], record.command[k], meas[k, 1], meas[k, 2],
+                                  meas[k, 3]) for k in range(n)])
+    gamma = (h1 / h0) * ratio          # bench H1/H0 over the controller's (H1/H0)^
+    steady = ~transient_mask(record.t, record.reference_position, record.reference_velocity,
+                             settle)
+    va = bench.axis(axis).valve
+    smooth = steady & ~deadzone_crossing_mask(record.t, record.command, va.deadzone_pos,
+                                              va.deadzone_neg)
+    open_ = np.abs(record.command) > 0.0
+
+    def peak(values, mask):
+        return float(values[mask].max()) if mask.any() else math.nan
+
+    return {'lipschitz_sustained': peak(slope, steady),
+            'lipschitz_smooth': peak(slope, smooth),
+            'gamma_min': float(gamma[steady & open_].min()),
+            'gamma_max': float(gamma[steady & open_].max()),
+            'h_ratio_max': float(ratio.max())}
+
+
+def evaluate_super_twisting(bench: BenchParams, axis: str = 'compression',
+                            config: Path | None = None, settle: float = DEFAULT_SETTLE,
+                            duration: float = 20.0) -> dict:
+    """Simulate the reference set with the super-twisting law; Levant's gain conditions.
+
+    Returns:
+        A dict with 'params', 'profiles' (name -> :func:`super_twisting_profile`), 'L_smooth',
+        'L_sustained', 'gamma_min', 'gamma_max', and the required gains 'k2_min',
+        'k1_min' (in e units, nu per m^(1/2), at the configured k2) for L_smooth, and
+        'k2_min_jumps', 'k1_min_jumps' for L_sustained (dead-zone jumps included).
+    """
+    from hydroservo_ros.control.catalog import smc_params
+    from hydroservo_ros.control.smc import SmcController
+    from hydroservo_ros.experiment.compare import paper_profiles
+    from hydroservo_ros.experiment.runner import run_axis
+
+    params = smc_params(config, 'super_twisting')
+    profiles = {}
+    for name, case in paper_profiles(bench, axis).items():
+        rec = run_axis(bench, axis, SmcController(params), case.profile, duration)
+        profiles[name] = super_twisting_profile(bench, axis, rec, params, settle)
+    gm = min(v['gamma_min'] for v in profiles.values())
+    gmax = max(v['gamma_max'] for v in profiles.values())
+    ratio = max(v['h_ratio_max'] for v in profiles.values())
+    out = {'params': params, 'profiles': profiles, 'gamma_min': gm, 'gamma_max': gmax}
+    for key, suffix in (('lipschitz_smooth', ''), ('lipschitz_sustained', '_jumps')):
+        lip = max(v[key] for v in profiles.values())
+        k2_min, k1_sigma = super_twisting_gains(lip, gm, gmax, params.st_k2)
+        out['L' + ('_smooth' if not suffix else '_sustained')] = lip
+        out['k2_min' + suffix] = k2_min
+        # k1 |e|^(1/2) = k1 (H1/H0)^(1/2) |sigma|^(1/2): the largest H0/H1 is the worst case.
+        out['k1_min' + suffix] = k1_sigma * math.sqrt(ratio)
+    return out
+
+
+def format_super_twisting_report(result: dict) -> str:
+    """Text report of :func:`evaluate_super_twisting`."""
+    prm = result['params']
+    lines = [f'Super-twisting gain conditions (Levant), configured k1 = {prm.st_k1:g} '
+             f'nu/m^0.5, k2 = {prm.st_k2:g} nu/s',
+             f'{"reference":10s} {"L sustained [1/s]":>18s} {"L w/o dead-zone [1/s]":>22s} '
+             f'{"Gamma min":>10s} {"Gamma max":>10s}']
+    for name, v in result['profiles'].items():
+        lines.append(f'{name:10s} {v["lipschitz_sustained"]:18.4g} '
+                     f'{v["lipschitz_smooth"]:22.4g} {v["gamma_min"]:10.4g} '
+                     f'{v["gamma_max"]:10.4g}')
+    lines += [
+        'w = dFp/dt / (beta H1) (units of nu); L = max |dw/dt| in sustained tracking; Gamma = '
+        'bench H1/H0 over the controller\'s',
+        f'  without dead-zone crossings: L = {result["L_smooth"]:.4g} -> k2 > '
+        f'{result["k2_min"]:.4g} ({_verdict(prm.st_k2, result["k2_min"])}), k1 >= '
+        f'{result["k1_min"]:.4g} at the configured k2 '
+        f'({_verdict(prm.st_k1, result["k1_min"])})',
+        f'  dead-zone jumps included: L = {result["L_sustained"]:.4g} -> k2 > '
+        f'{result["k2_min_jumps"]:.4g} ({_verdict(prm.st_k2, result["k2_min_jumps"])}), '
+        f'k1 >= {result["k1_min_jumps"]:.4g}',
+        '  (the dead zone makes w jump: no finite L covers it; the integrator error band '
+        'handles it, docs/controllers.md)',
+    ]
+    return '\n'.join(lines)
