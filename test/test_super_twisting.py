@@ -45,77 +45,136 @@ L = D0 * W
 K2 = 1.5 * L
 K1 = 1.05 * math.sqrt(4.0 * L * (K2 + L) / (K2 - L))
 X0 = (1.0, 0.0, 0.0)   # x, x', v
+EXPLICIT, IMPLICIT, SEMI_IMPLICIT = (smc.ST_DISCRETIZATIONS.index(n)
+                                     for n in ('explicit', 'implicit', 'semi_implicit'))
 
 
 def disturbance(t):
     return D0 * math.sin(W * t)
 
 
-def continuous_rhs(t, y):
-    """Continuous super-twisting on s: u = -C x' - k1 |s|^(1/2) sign(s) + v, v' = -k2 sign(s)."""
-    x, xd, v = y
-    s = xd + C * x
-    u = -C * xd - K1 * math.sqrt(abs(s)) * np.sign(s) + v
-    return [xd, u + disturbance(t), -K2 * np.sign(s)]
+def segment_rhs(sg):
+    """Continuous super-twisting with sign(s) = sg fixed (smooth between zero crossings)."""
+    def rhs(t, y):
+        x, xd, v = y
+        s = xd + C * x
+        u = -C * xd - K1 * math.sqrt(abs(s)) * sg + v
+        return [xd, u + disturbance(t), -K2 * sg]
+    return rhs
+
+
+def crossing(sg):
+    def event(t, y):
+        return y[1] + C * y[0]
+    event.terminal = True
+    event.direction = -sg   # s returns to zero from the side sg
+    return event
+
+
+class Continuous:
+    """The continuous law by solve_ivp, segment by segment between the zero crossings of s.
+
+    sign(s) is constant on each segment, so the right-hand side is smooth there and RK45
+    integrates it accurately; each crossing is located by an event. When s reaches zero with
+    s' = v + d = 0 too (the origin of the super-twisting plane), a segment leaving zero returns
+    at once: the trajectory has converged, and from then on s = 0 (x' = -C x) and v = -d.
+    """
+
+    def __init__(self, t_end=6.0, max_crossings=200):
+        self.segments, self.crossings = [], []
+        self.t_converged = math.inf
+        t, y = 0.0, np.array(X0, dtype=float)
+        sg = math.copysign(1.0, y[1] + C * y[0])
+        while t < t_end and len(self.crossings) < max_crossings:
+            sol = solve_ivp(segment_rhs(sg), (t, t_end), y, method='RK45', rtol=1e-11,
+                            atol=1e-13, dense_output=True, events=crossing(sg))
+            if sol.status != 1:
+                self.segments.append((t, sol.t[-1], sol.sol))
+                break
+            t_next = sol.t_events[0][0]
+            if t_next - t < 1e-9:
+                self.t_converged, self.y_converged = t, y
+                break
+            self.segments.append((t, t_next, sol.sol))
+            t, y = t_next, sol.y_events[0][0]
+            self.crossings.append(t)
+            # The direction after the crossing: s' = v + d at s = 0.
+            sg = math.copysign(1.0, y[2] + disturbance(t))
+
+    def __call__(self, t):
+        out = np.empty((3, t.size))
+        for a, b, f in self.segments:
+            sel = (t >= a) & (t <= b)
+            if sel.any():
+                out[:, sel] = f(t[sel])
+        late = t > self.t_converged
+        if late.any():
+            x = self.y_converged[0] * np.exp(-C * (t[late] - self.t_converged))
+            out[:, late] = x, -C * x, -D0 * np.sin(W * t[late])
+        return out
 
 
 @pytest.fixture(scope='module')
 def continuous():
-    return solve_ivp(continuous_rhs, (0.0, 6.0), X0, method='RK45', max_step=1e-4,
-                     rtol=1e-9, atol=1e-12, dense_output=True)
+    return Continuous()
 
 
 def test_continuous_super_twisting_reaches_the_surface_in_finite_time(continuous):
-    t = np.linspace(0.0, 6.0, 6001)
-    x, xd, v = continuous.sol(t)
-    s = xd + C * x
-    assert abs(s[0]) > 0.5
-    reached = np.flatnonzero(np.abs(s) > 1e-5)[-1]
-    t_reach = t[reached + 1]
-    # Finite time: on the surface (to the integrator's tolerance) well before the end, and it
-    # stays there, while the disturbance keeps acting; an exponential law with the same
-    # initial decay would still be at |s| ~ exp(-rate t) > 1e-5 there.
-    assert t_reach < 3.0
-    assert np.all(np.abs(s[t > t_reach]) < 1e-5)
-    # On the surface the integrator cancels the disturbance: v = -d.
-    late = t > t_reach + 0.1
-    assert np.max(np.abs(v[late] + D0 * np.sin(W * t[late]))) < 1e-2
-    # ... and x decays as exp(-C t) on s = 0.
-    assert abs(x[-1]) < 1.5 * abs(x[reached + 1]) * math.exp(-C * (6.0 - t_reach))
+    # s and s' = v + d reach zero together at a finite time, while the disturbance keeps
+    # acting (a linear law would only approach zero exponentially, and a first-order sliding
+    # mode would leave v + d != 0); from then on the integrator v cancels d exactly.
+    t_conv = continuous.t_converged
+    assert len(continuous.crossings) >= 1
+    assert t_conv < 3.0
+    x, xd, v = continuous.y_converged
+    assert abs(xd + C * x) < 1e-9
+    assert abs(v + disturbance(t_conv)) < 1e-3 * D0
+    # Before that, s is away from zero: the convergence is not a coincidence of the grid.
+    t = np.linspace(0.0, continuous.crossings[0] * 0.99, 500)
+    y = continuous(t)
+    assert np.all(np.abs(y[1] + C * y[0]) > 0.0)
 
 
-def simulate_discrete(h, implicit, t_end=6.0):
-    """Sampled loop: the package's step each h, the plant integrated exactly (ZOH + d)."""
-    y = np.array(X0, dtype=float)
-    x, xd, v = y
+def simulate_discrete(h, scheme, t_end):
+    """Run the package's step every h on the double integrator, integrated exactly (ZOH + d)."""
+    x, xd, v = X0
     n = int(round(t_end / h))
     out = np.empty((n + 1, 3))
     out[0] = x, xd, v
     for k in range(n):
+        t = k * h
         s = xd + C * x
         # The package's law is for sigma' = -u; here s' = u_plant + C x' + d, so
         # u_plant = -C x' - u_st.
-        u_st, v = super_twisting_step(s, v, K1, K2, h, implicit)
+        u_st, v = super_twisting_step(s, v, K1, K2, h, scheme)
         u = -C * xd - u_st
-        sol = solve_ivp(lambda t, z: [z[1], u + disturbance(t)], (k * h, (k + 1) * h),
-                        [x, xd], rtol=1e-10, atol=1e-13)
-        x, xd = sol.y[:, -1]
+        c0, c1 = math.cos(W * t), math.cos(W * (t + h))
+        s0, s1 = math.sin(W * t), math.sin(W * (t + h))
+        x += xd * h + 0.5 * u * h * h + D0 / W * (h * c0 - (s1 - s0) / W)
+        xd += u * h + D0 / W * (c0 - c1)
         out[k + 1] = x, xd, v
     return out
 
 
-def test_implicit_discretization_follows_the_continuous_law(continuous):
-    h = 1e-3
-    traj = simulate_discrete(h, implicit=True, t_end=3.0)
-    t = np.arange(traj.shape[0]) * h
-    ref = continuous.sol(t)
-    s_d = traj[:, 1] + C * traj[:, 0]
+@pytest.mark.parametrize('h', [1e-3, 1e-2])
+def test_discretizations_follow_the_continuous_law(continuous, h):
+    t_end = 3.0
+    t = np.arange(int(round(t_end / h)) + 1) * h
+    ref = continuous(t)
     s_c = ref[1] + C * ref[0]
-    assert np.max(np.abs(s_d - s_c)) < 0.02 * abs(s_c[0])
-    # On the surface the sampled loop keeps |s| at the order of h^2 L (ZOH of a
-    # disturbance that moves by h L per sample), below the explicit one's order h^2 k2.
-    late = t > 2.5
-    assert np.max(np.abs(s_d[late])) < 2.0 * h * h * L
+    late = {}
+    for scheme in (EXPLICIT, IMPLICIT, SEMI_IMPLICIT):
+        traj = simulate_discrete(h, scheme, t_end)
+        s_d = traj[:, 1] + C * traj[:, 0]
+        assert np.max(np.abs(s_d - s_c)) < 5.0 * h * abs(s_c[0]), scheme
+        late[scheme] = np.max(np.abs(s_d[t > 2.5]))   # the continuous s is 0 there
+    # Implicit (Brogliato et al. 2020) as a controller: its prediction sigma_k - h u_k ignores
+    # the disturbance, so s sits at h d (here |d| <= D0): an O(h) offset.
+    assert 0.8 * h * D0 < late[IMPLICIT] <= 1.01 * h * D0
+    # Semi-implicit: O(h^2) accuracy (the sampled super-twisting's best order), better than
+    # forward Euler's, whose square-root term chatters.
+    assert late[SEMI_IMPLICIT] < 3.0 * h * h * (L + K2)
+    assert late[SEMI_IMPLICIT] < 0.7 * late[EXPLICIT]
 
 
 def test_implicit_discrete_loop_converges_exactly_where_explicit_chatters():
@@ -123,16 +182,17 @@ def test_implicit_discrete_loop_converges_exactly_where_explicit_chatters():
     # finite time for any h, explicit forward Euler ends in a limit cycle.
     for h in (1e-3, 1e-2, 0.1):
         results = {}
-        for implicit in (True, False):
+        for scheme in (IMPLICIT, EXPLICIT, SEMI_IMPLICIT):
             sigma, v = 1.0, 0.0
             hist = []
             for _ in range(int(20.0 / h)):
-                u, v = super_twisting_step(sigma, v, K1, K2, h, implicit)
+                u, v = super_twisting_step(sigma, v, K1, K2, h, scheme)
                 sigma -= h * u
                 hist.append(sigma)
-            results[implicit] = np.abs(np.array(hist[-100:]))
-        assert np.all(results[True] == 0.0), h
-        assert results[False].max() > 1e-3 * h * h * K2, h
+            results[scheme] = np.abs(np.array(hist[-100:]))
+        assert np.all(results[IMPLICIT] == 0.0), h
+        assert results[EXPLICIT].max() > 1e-3 * h * h * K2, h
+        assert results[SEMI_IMPLICIT].max() > 1e-3 * h * h * K2, h
 
 
 def test_implicit_step_solves_its_defining_equations():
@@ -140,7 +200,7 @@ def test_implicit_step_solves_its_defining_equations():
     for _ in range(2000):
         sigma, v = rng.normal(scale=rng.choice([1e-8, 1e-4, 1.0])), rng.normal()
         k1, k2, h = rng.uniform(0.1, 10.0), rng.uniform(0.0, 100.0), rng.choice([1e-3, 0.05])
-        u, v_next = super_twisting_step(sigma, v, k1, k2, h, True)
+        u, v_next = super_twisting_step(sigma, v, k1, k2, h, IMPLICIT)
         s_next = sigma - h * u
         if s_next == 0.0 or abs(s_next) < 1e-14 * max(1.0, abs(sigma)):
             # xi in [-1, 1]: v_{k+1} = v_k + h k2 xi

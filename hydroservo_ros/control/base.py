@@ -74,6 +74,10 @@ class KernelController:
         """True after a non-finite input or output, until ``reset()``."""
         return bool(self.state[FAULT] != 0.0)
 
+    def diagnostic_values(self) -> dict[str, str]:
+        """Key/values of the law's own state for /diagnostics (none unless a law adds some)."""
+        return {}
+
     def update(self, t: float, measurement: AxisMeasurement, reference: Reference) -> float:
         """Run the compiled law once (same code as the runner's compiled loop)."""
         from hydroservo_ros.control.kernel import controller_step  # laws import this module

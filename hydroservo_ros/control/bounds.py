@@ -641,7 +641,7 @@ def format_super_twisting_report(result: dict) -> str:
                      f'{v["gamma_max"]:10.4g}')
     lines += [
         'w = dFp/dt / (beta H1) (units of nu); L = max |dw/dt| in sustained tracking; Gamma = '
-        'bench H1/H0 over the controller\'s',
+        "bench H1/H0 over the controller's",
         f'  without dead-zone crossings: L = {result["L_smooth"]:.4g} -> k2 > '
         f'{result["k2_min"]:.4g} ({_verdict(prm.st_k2, result["k2_min"])}), k1 >= '
         f'{result["k1_min"]:.4g} at the configured k2 '

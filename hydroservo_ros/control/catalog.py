@@ -12,7 +12,7 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""The controllers for the registry: linear, smc, smc_ff, smc_ff_sigmoid and smc_st.
+"""Controllers for the registry: linear(_adaptive), smc, smc_ff, smc_ff_sigmoid, smc_st.
 
 Each factory loads the law's parameters from a ROS parameter file (the shipped
 config/linear_controller.yaml or config/smc_controller.yaml unless another path is given); the
@@ -84,6 +84,13 @@ def _linear(bench: BenchParams, axis: str, path: Path | None,
     return linear.LinearController(linear_params(path), period)
 
 
+def _linear_adaptive(bench: BenchParams, axis: str, path: Path | None,
+                     period: float) -> linear.LinearController:
+    params = dataclasses.replace(linear_params(path), deadzone='adaptive')
+    params.validate('')
+    return linear.LinearController(params, period)
+
+
 def _smc_factory(name: str) -> Any:
     def factory(bench: BenchParams, axis: str, path: Path | None,
                 period: float) -> smc.SmcController:
@@ -96,6 +103,8 @@ def entries() -> list[ControllerEntry]:
     return [
         ControllerEntry('linear', 'P-PI cascade with feed-forward and dead-zone compensation '
                         '(section 3.2)', _linear, LINEAR_CONFIG),
+        ControllerEntry('linear_adaptive', 'P-PI cascade with adaptive dead-zone compensation '
+                        '(section 6, ref. [23])', _linear_adaptive, LINEAR_CONFIG),
         ControllerEntry('smc', 'sliding mode nu = kp e + ks sign(e), eq (37)',
                         _smc_factory('smc'), SMC_CONFIG),
         ControllerEntry('smc_ff', 'sliding mode with model-based feed-forward, eqs (39)-(40)',

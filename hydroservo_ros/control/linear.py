@@ -33,7 +33,9 @@ see :mod:`hydroservo_ros.control.filters`):
    integrator wind up in the band where only the second saturation is active.
 6. Dead-zone compensation, eq (9): command = u + sig(u),
    sig(u) = d_z-^ + (d_z+^ - d_z-^) / (1 + exp(-eta u)), with the controller's estimates
-   d_z+^, d_z-^ of the valve's dead zone.
+   d_z+^, d_z-^ of the valve's dead zone: the configured ones, or (``deadzone: adaptive``)
+   estimates tracked on line from the command and the velocity estimate
+   (:mod:`hydroservo_ros.control.deadzone`), used from the next sample on.
 7. Second saturation: the command is clipped to [-u_max, u_max] (u_max = 1, the admissible
    PWM range; only rounding can reach it after step 5).
 
@@ -48,6 +50,7 @@ from dataclasses import dataclass
 
 from hydroservo_ros.control import kinds as K
 from hydroservo_ros.control.base import KernelController
+from hydroservo_ros.control.deadzone import track_edges
 from hydroservo_ros.control.filters import derivative_step, logistic
 from hydroservo_ros.model._jit import njit
 from hydroservo_ros.params import param, ParameterError
@@ -55,14 +58,18 @@ import numpy as np
 
 NODE_NAME = 'linear_controller'
 
+DEADZONE_MODES = ('fixed', 'adaptive')
+
 # Parameter vector of the law.
 (P_KP, P_KV, P_TI, P_ETA, P_TAU_V, P_TAU_FF, P_FF_GAIN, P_DZ_POS, P_DZ_NEG, P_U_MAX,
- P_PERIOD) = range(11)
-PARAM_SIZE = 11
+ P_PERIOD, P_DZ_ADAPT, P_DZ_RATE, P_DZ_HOLD, P_DZ_STILL, P_DZ_MOVE, P_DZ_MAX) = range(17)
+PARAM_SIZE = 17
 
-# State vector of the law (S_FAULT is kinds.FAULT).
-S_FAULT, S_INIT, S_X_PREV, S_V_HAT, S_R_PREV, S_V_FF, S_INTEGRATOR = range(7)
-STATE_SIZE = 7
+# State vector of the law (S_FAULT is kinds.FAULT). S_DZ_POS/S_DZ_NEG: the dead-zone
+# estimates the compensation uses (the configured ones unless deadzone = adaptive).
+(S_FAULT, S_INIT, S_X_PREV, S_V_HAT, S_R_PREV, S_V_FF, S_INTEGRATOR, S_DZ_POS,
+ S_DZ_NEG, S_DZ_TIMER) = range(10)
+STATE_SIZE = 10
 
 
 @dataclass(frozen=True)
@@ -100,6 +107,27 @@ class LinearParams:
                                 low=-0.9, high=0.0)
     command_limit: float = param(1.0, '', 'paper section 3.2 (admissible range [-1, 1])',
                                  'saturation of the valve command', low=0.1, high=1.0)
+    deadzone: str = param('fixed', '-', 'paper section 6 (ref. [23]); control/deadzone.py',
+                          'fixed: compensate deadzone_pos/neg; adaptive: start there and '
+                          'track the edges on line (control/deadzone.py)',
+                          choices=DEADZONE_MODES)
+    deadzone_adaptation_rate: float = param(
+        20.0, '1/s', 'assumed (docs/controllers.md, adaptive dead zone)',
+        'rate at which an estimate moves towards the command when the evidence holds',
+        low=0.0, high=1.0e3)
+    deadzone_hold_time: float = param(
+        0.03, 's', 'assumed (a few pressure-transient times 1/omega, docs/controllers.md)',
+        'the evidence on an edge must persist this long before the estimate moves',
+        low=0.0, high=1.0)
+    deadzone_still_speed: float = param(
+        1.0e-3, 'm/s', 'assumed (above the leakage creep of the nominal bench)',
+        'the load counts as at rest below this speed', low=0.0, high=0.1)
+    deadzone_move_speed: float = param(
+        3.0e-3, 'm/s', 'assumed (below the slowest valve-driven speed, about 5 mm/s)',
+        'the load counts as moving above this speed', low=0.0, high=0.1)
+    deadzone_max: float = param(0.5, '', 'assumed (bound of the projection)',
+                                'the estimates stay in [0, deadzone_max] and '
+                                '[-deadzone_max, 0]', low=0.0, high=0.9)
 
     def validate(self, prefix: str) -> None:
         """Check that the dead-zone estimate leaves room for the PI inside the limit."""
@@ -108,6 +136,13 @@ class LinearParams:
             raise ParameterError(f'parameters {prefix}deadzone_pos/deadzone_neg = '
                                  f'{self.deadzone_pos!r}/{self.deadzone_neg!r} must lie inside '
                                  f'+-{prefix}command_limit = {self.command_limit!r}')
+        if self.deadzone == 'adaptive' and (
+                self.deadzone_max >= self.command_limit
+                or self.deadzone_pos > self.deadzone_max
+                or -self.deadzone_neg > self.deadzone_max):
+            raise ParameterError(f'parameter {prefix}deadzone_max = {self.deadzone_max!r} must '
+                                 f'bound the initial estimates {self.deadzone_pos!r}/'
+                                 f'{self.deadzone_neg!r} and lie below {prefix}command_limit')
 
 
 def pack(params: LinearParams, control_period: float) -> np.ndarray:
@@ -126,6 +161,12 @@ def pack(params: LinearParams, control_period: float) -> np.ndarray:
     p[P_DZ_NEG] = params.deadzone_neg
     p[P_U_MAX] = params.command_limit
     p[P_PERIOD] = control_period
+    p[P_DZ_ADAPT] = 1.0 if params.deadzone == 'adaptive' else 0.0
+    p[P_DZ_RATE] = params.deadzone_adaptation_rate
+    p[P_DZ_HOLD] = params.deadzone_hold_time
+    p[P_DZ_STILL] = params.deadzone_still_speed
+    p[P_DZ_MOVE] = params.deadzone_move_speed
+    p[P_DZ_MAX] = params.deadzone_max
     return p
 
 
@@ -169,7 +210,8 @@ def linear_law(p, s, t, meas, ref_pos, ref_vel):
 
     Args:
         p: Parameter vector (see :func:`pack`).
-        s: State vector (fault, init, x_prev, v_hat, r_prev, v_ff, integrator).
+        s: State vector (fault, init, x_prev, v_hat, r_prev, v_ff, integrator, dz+^, dz-^,
+            evidence timer).
         t: Time [s] (unused: the law runs at the fixed period p[P_PERIOD]).
         meas: (position [m], P1, P2, pump [Pa], load force [N]).
         ref_pos: Reference position x^0 [m].
@@ -186,6 +228,9 @@ def linear_law(p, s, t, meas, ref_pos, ref_vel):
         s[S_V_HAT] = 0.0
         s[S_V_FF] = 0.0
         s[S_INTEGRATOR] = 0.0
+        s[S_DZ_POS] = p[P_DZ_POS]
+        s[S_DZ_NEG] = p[P_DZ_NEG]
+        s[S_DZ_TIMER] = 0.0
         s[S_INIT] = 1.0
     v_hat = derivative_step(s[S_V_HAT], s[S_X_PREV], x, p[P_TAU_V], period)
     v_ff = derivative_step(s[S_V_FF], s[S_R_PREV], ref_pos, p[P_TAU_FF], period)
@@ -196,16 +241,21 @@ def linear_law(p, s, t, meas, ref_pos, ref_vel):
     e = ref_pos - x
     ev = p[P_KP] * e + p[P_FF_GAIN] * v_ff - v_hat
     u_max = p[P_U_MAX]
-    hi = u_max - p[P_DZ_POS]
-    lo = -u_max - p[P_DZ_NEG]
+    dz_pos = s[S_DZ_POS]
+    dz_neg = s[S_DZ_NEG]
+    hi = u_max - dz_pos
+    lo = -u_max - dz_neg
     ki = p[P_KV] * period / p[P_TI]
     u = pi_step(s, ev, p[P_KV], ki, lo, hi)
-    cmd = u + deadzone_compensation(u, p[P_DZ_POS], p[P_DZ_NEG], p[P_ETA])
-    return min(max(cmd, -u_max), u_max)
+    cmd = min(max(u + deadzone_compensation(u, dz_pos, dz_neg, p[P_ETA]), -u_max), u_max)
+    if p[P_DZ_ADAPT] != 0.0:
+        track_edges(s, S_DZ_POS, S_DZ_NEG, S_DZ_TIMER, cmd, v_hat, p[P_DZ_RATE], p[P_DZ_HOLD],
+                    p[P_DZ_STILL], p[P_DZ_MOVE], p[P_DZ_MAX], period)
+    return cmd
 
 
 class LinearController(KernelController):
-    """P-PI cascade of paper section 3.2 as a compiled controller.
+    """P-PI cascade of paper section 3.2 as a compiled controller (dead zone fixed or adaptive).
 
     Args:
         params: Gains and open constants.
@@ -219,4 +269,15 @@ class LinearController(KernelController):
                  control_period: float = 1e-3) -> None:
         self.config = params
         self.control_period = control_period
+        if params.deadzone == 'adaptive':
+            self.name = 'linear_adaptive'
         super().__init__(pack(params, control_period), STATE_SIZE)
+
+    def diagnostic_values(self) -> dict[str, str]:
+        """Dead-zone estimates in use (the configured ones until the first sample)."""
+        if self.state[S_INIT] == 0.0:
+            pos, neg = self.config.deadzone_pos, self.config.deadzone_neg
+        else:
+            pos, neg = self.state[S_DZ_POS], self.state[S_DZ_NEG]
+        return {'deadzone_mode': self.config.deadzone, 'deadzone_pos_estimate': f'{pos:.6g}',
+                'deadzone_neg_estimate': f'{neg:.6g}'}

@@ -55,12 +55,12 @@ NODE_NAME = 'smc_controller'
 
 VARIANTS = ('classic', 'feedforward', 'sigmoid', 'super_twisting')
 H_RATIOS = ('approx', 'exact')
-ST_DISCRETIZATIONS = ('implicit', 'explicit')
+ST_DISCRETIZATIONS = ('explicit', 'implicit', 'semi_implicit')
 
 # Parameter vector of the law.
 (P_VARIANT, P_H_EXACT, P_KP, P_KS, P_EPS, P_TAU_FF, P_A1, P_A2, P_L1P, P_L1N, P_L2P, P_L2N,
  P_TANK, P_DP_MIN, P_STROKE, P_V10, P_V20, P_U_MAX, P_PERIOD, P_ST_K1, P_ST_K2, P_ST_VMAX,
- P_ST_IMPLICIT, P_ST_BAND) = range(24)
+ P_ST_SCHEME, P_ST_BAND) = range(24)
 PARAM_SIZE = 24
 
 #: Values of p[P_VARIANT].
@@ -147,8 +147,9 @@ class SmcParams:
         'cycle across the dead zone', low=0.0, high=0.01)
     st_discretization: str = param(
         'implicit', '-', 'Brogliato, Polyakov, Efimov, IEEE TAC 65(8), 2020',
-        'implicit: implicit Euler step of the super-twisting law (converges in discrete '
-        'time, no numerical chattering); explicit: forward Euler (for comparison)',
+        'implicit: implicit Euler step (finite-time convergence of the discrete nominal '
+        'loop); semi_implicit: implicit square-root term, explicit integrator; explicit: '
+        'forward Euler (for comparison)',
         choices=ST_DISCRETIZATIONS)
 
     def validate(self, prefix: str) -> None:
@@ -187,7 +188,7 @@ def pack(params: SmcParams, control_period: float) -> np.ndarray:
     p[P_ST_K1] = params.st_k1
     p[P_ST_K2] = params.st_k2
     p[P_ST_VMAX] = params.st_integrator_limit
-    p[P_ST_IMPLICIT] = 1.0 if params.st_discretization == 'implicit' else 0.0
+    p[P_ST_SCHEME] = ST_DISCRETIZATIONS.index(params.st_discretization)
     p[P_ST_BAND] = params.st_error_band
     return p
 
@@ -242,7 +243,7 @@ def h_ratio(p, x: float, direction: float, p1: float, p2: float, pump: float) ->
 
 @njit
 def super_twisting_step(sigma: float, v: float, k1: float, k2: float, h: float,
-                        implicit: bool):
+                        scheme: int):
     """One step of the super-twisting law u = k1 |sigma|^(1/2) sign(sigma) + v, v' = k2 sign.
 
     For the nominal loop sigma' = -u (u reduces sigma), sampled with period h.
@@ -254,6 +255,14 @@ def super_twisting_step(sigma: float, v: float, k1: float, k2: float, h: float,
       sigma_{k+1} = 0 and u_k = v_{k+1} = sigma_k / h; else sigma_{k+1} = sign(w) r^2 with
       r = (-h k1 + sqrt(h^2 k1^2 + 4 (|w| - h^2 k2))) / 2. The nominal discrete loop reaches
       sigma = 0 in finite time and stays there (no numerical chattering), for any h > 0.
+      Under a disturbance d (sigma' = -u + d) the fixed point is sigma = h d: the prediction
+      sigma_k - h u_k ignores d.
+    * semi_implicit: the square-root term implicit with v_k as the disturbance estimate,
+      sigma^ = sigma_k - h k1 |sigma^|^(1/2) sign(sigma^), u_k = k1 |sigma^|^(1/2)
+      sign(sigma^) + v_k, and the integrator explicit on sigma^, v_{k+1} = v_k + h k2
+      sign(sigma^). No bias under a constant d (v -> d), v chatters by h k2 per sample, and
+      the infinite gain of |sigma|^(1/2) at 0 is gone (the forward-Euler chattering of the
+      square-root term is what makes explicit super-twisting chatter at large k1).
     * explicit: forward Euler, u_k = k1 |sigma_k|^(1/2) sign(sigma_k) + v_k,
       v_{k+1} = v_k + h k2 sign(sigma_k) (chatters at the sampling rate on the surface).
 
@@ -263,14 +272,18 @@ def super_twisting_step(sigma: float, v: float, k1: float, k2: float, h: float,
         k1: Gain of the square-root term (units of u per sigma^(1/2)).
         k2: Gain of the integrator (units of u per second).
         h: Sampling period [s].
-        implicit: Implicit (True) or explicit (False) discretization.
+        scheme: Index in ST_DISCRETIZATIONS: 0 explicit, 1 implicit, 2 semi-implicit.
 
     Returns:
         (u_k, v_{k+1}).
     """
-    if not implicit:
+    if scheme == 0:
         sg = sign(sigma)
         return k1 * math.sqrt(abs(sigma)) * sg + v, v + h * k2 * sg
+    if scheme == 2:
+        sg = sign(sigma)
+        r = 0.5 * (-h * k1 + math.sqrt(h * h * k1 * k1 + 4.0 * abs(sigma)))
+        return k1 * r * sg + v, v + h * k2 * sg
     w = sigma - h * v
     band = h * h * k2
     if abs(w) <= band:
@@ -325,7 +338,7 @@ def smc_law(p, s, t, meas, ref_pos, ref_vel):
 
 @njit
 def _super_twisting(p, s, x, e, v_ff, meas, u_max):
-    """nu = kp e + u_st + (H0/H1) v_ff, u_st the super-twisting term on sigma = (H0/H1) e.
+    """Super-twisting law: nu = kp e + u_st + (H0/H1) v_ff, u_st on sigma = (H0/H1) e.
 
     With the feed-forward, e' = -(H1/H0) (kp e + u_st) + (H1/H0) w (eq 26), so in
     sigma = (H0/H1) e the loop is sigma' = -u_st + w - kp e as the super-twisting step
@@ -340,7 +353,7 @@ def _super_twisting(p, s, x, e, v_ff, meas, u_max):
     # Dead-zone handling: the integrator holds inside the error band (no limit cycle).
     k2 = p[P_ST_K2] if abs(e) > p[P_ST_BAND] else 0.0
     u_st, v_next = super_twisting_step(sigma, v, p[P_ST_K1] / math.sqrt(st_ratio), k2,
-                                       period, p[P_ST_IMPLICIT] != 0.0)
+                                       period, int(p[P_ST_SCHEME]))
     nu = p[P_KP] * e + u_st + ff_ratio * v_ff
     cmd = psi(nu)
     if (cmd >= u_max and v_next > v) or (cmd <= -u_max and v_next < v):

@@ -136,7 +136,7 @@ def add_controller_config_arguments(parser: argparse.ArgumentParser) -> None:
 
 def controller_config(args: argparse.Namespace, name: str) -> Path | None:
     """Return the parameter file given for controller ``name`` (None: the shipped one)."""
-    if name == 'linear':
+    if name.startswith('linear'):
         return args.linear_config
     if name.startswith('smc'):
         return args.smc_config

@@ -87,15 +87,18 @@ DEFAULT_GAINS: dict[str, tuple[str, ...]] = {
     'smc_ff_sigmoid': ('kp', 'ks', 'epsilon'),
     'smc_st': ('kp', 'st_k1', 'st_k2'),
     'linear': ('kp', 'kv', 'integral_time'),
+    'linear_adaptive': ('kp', 'kv', 'integral_time', 'deadzone_adaptation_gain'),
     'proportional': ('kp',),
 }
 
 #: Node section of each controller family's parameter file.
-NODE_NAMES = {'linear': 'linear_controller', 'smc': 'smc_controller',
-              'smc_ff': 'smc_controller', 'smc_ff_sigmoid': 'smc_controller',
-              'smc_st': 'smc_controller', 'proportional': 'proportional'}
+NODE_NAMES = {'linear': 'linear_controller', 'linear_adaptive': 'linear_controller',
+              'smc': 'smc_controller', 'smc_ff': 'smc_controller',
+              'smc_ff_sigmoid': 'smc_controller', 'smc_st': 'smc_controller',
+              'proportional': 'proportional'}
 #: Shipped parameter file of each controller family.
-CONFIG_FILES = {'linear': 'linear_controller.yaml', 'smc': 'smc_controller.yaml',
+CONFIG_FILES = {'linear': 'linear_controller.yaml',
+                'linear_adaptive': 'linear_controller.yaml', 'smc': 'smc_controller.yaml',
                 'smc_ff': 'smc_controller.yaml', 'smc_ff_sigmoid': 'smc_controller.yaml',
                 'smc_st': 'smc_controller.yaml'}
 

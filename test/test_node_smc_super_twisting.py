@@ -1,0 +1,87 @@
+# Copyright 2026 hydroservo_ros contributors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""smc_controller node with variant super_twisting, on real rclpy (the ``ros`` fixture)."""
+
+import math
+
+from hydroservo_ros.control import smc
+from hydroservo_ros.control.smc import SmcController
+from hydroservo_ros.model.measurement import AxisMeasurement, Reference
+from hydroservo_ros.nodes.smc_controller import SmcControllerNode
+from node_checks import collect_diagnostics, ControllerRig, diagnostics_levels
+import pytest
+from ros_harness import CONFIG
+
+YAML = CONFIG / 'smc_controller.yaml'
+NODE = '/smc_controller'
+
+
+def start(ros, **params):
+    node = ros.start(SmcControllerNode, YAML, variant='super_twisting', **params)
+    return node, ControllerRig(ros)
+
+
+def test_node_runs_the_core_super_twisting_law(ros):
+    node, rig = start(ros)
+    assert node.controller.name == 'smc_st'
+    assert node.controller.config.variant == 'super_twisting'
+    rig.run(0.4)
+    commands = rig.commands()
+    running = [u for u in commands if u != 0.0]
+    assert len(running) >= 100, 'control did not resume after recovery_time'
+    # Same law, same inputs, same number of steps since the reset: the node's commands are
+    # the core controller's, sample by sample (the integrator v makes them change).
+    core = SmcController(node.controller.config, node.controller.control_period)
+    meas = AxisMeasurement(0.0, rig.position, rig.p1, rig.p2, rig.pump, 0.0)
+    expected = [core.update(0.0, meas, Reference(rig.reference, 0.0)) for _ in running]
+    assert running == pytest.approx(expected, rel=1e-12, abs=1e-15)
+    assert running[-1] > running[0] > 0.0   # v integrates the positive error
+
+
+def test_runtime_gain_update_keeps_the_integrator_and_rejects_bad_values(ros):
+    node, rig = start(ros)
+    rig.run(0.4)
+    v_before = node.controller.state[smc.S_ST_V]
+    assert v_before > 0.0
+    assert ros.set_parameter(NODE, 'st_k2', 3.0) == 'Set parameter successful'
+    assert node.controller.config.st_k2 == 3.0
+    assert node.controller.state[smc.S_ST_V] == pytest.approx(v_before, rel=0.05)
+    for name, bad in (('st_k2', -1.0), ('st_discretization', 'tustin'),
+                      ('st_error_band', 1.0)):
+        answer = ros.set_parameter(NODE, name, bad)
+        assert answer.startswith('Setting parameter failed') and name in answer, answer
+    assert node.controller.config.st_k2 == 3.0
+    assert node.controller.config.st_discretization == 'implicit'
+    n = len(rig.commands())
+    rig.run(0.1)
+    assert all(u > 0.0 for u in rig.commands()[n + 5:])   # still controlling
+
+
+def test_nan_pressure_gives_neutral_and_error_diagnostics(ros):
+    # The super-twisting law uses the pressures (H0/H1): they are required channels.
+    node, rig = start(ros)
+    diags = collect_diagnostics(ros)
+    rig.run(0.4)
+    assert rig.commands()[-1] != 0.0
+    rig.p1 = math.nan
+    rig.run(0.1)
+    assert rig.commands()[-20:] == [0.0] * 20
+    assert ros.wait_for_log('pressure_bottom not finite', severity='WARN')
+    assert ros.spin_until(lambda: any(d['level'] == 2 for d in diagnostics_levels(diags)),
+                          timeout=5.0)
+    rig.p1 = 4.8e6
+    rig.run(0.4)      # fresh again for longer than recovery_time: reset, control resumes
+    assert rig.commands()[-1] != 0.0
+    assert not node.controller.fault
