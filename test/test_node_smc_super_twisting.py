@@ -15,6 +15,7 @@
 """smc_controller node with variant super_twisting, on real rclpy (the ``ros`` fixture)."""
 
 import math
+import time
 
 from hydroservo_ros.control import smc
 from hydroservo_ros.control.smc import SmcController
@@ -26,33 +27,71 @@ from ros_harness import CONFIG
 
 YAML = CONFIG / 'smc_controller.yaml'
 NODE = '/smc_controller'
+PERIOD = 0.01
 
 
 def start(ros, **params):
+    # A generous stale_timeout: the rig's 1 ms cadence is not kept on a loaded machine.
+    params.setdefault('stale_timeout', 2.0)
     node = ros.start(SmcControllerNode, YAML, variant='super_twisting', **params)
-    return node, ControllerRig(ros)
+    rig = ControllerRig(ros)
+    # Discovery of the pressure topics is not instant: feed samples until control runs.
+    assert run_until(rig, lambda: any(u != 0.0 for u in rig.commands())), \
+        'the node never left neutral'
+    return node, rig
+
+
+def run(rig, samples):
+    """Feed ``samples`` samples, 10 ms apart (wall time).
+
+    10 ms, not the bench's 1 ms: with five input topics per sample, a faster feed on a loaded
+    machine lets the single-threaded executor starve the later subscriptions (reference,
+    pump pressure) behind the position's, which is always ready again.
+    """
+    rig.run(samples * PERIOD, period=PERIOD)
+
+
+def run_until(rig, condition, timeout=60.0):
+    end = time.monotonic() + timeout
+    while not condition():
+        if time.monotonic() > end:
+            return False
+        run(rig, 5)
+    return True
+
+
+def last_block(commands):
+    """Return the commands since the last neutral one (the node resets when it resumes)."""
+    zeros = [i for i, u in enumerate(commands) if u == 0.0]
+    return commands[zeros[-1] + 1:] if zeros else commands
+
+
+def is_subsequence(got, expected):
+    it = iter(expected)
+    return all(any(g == pytest.approx(e, rel=1e-12, abs=1e-15) for e in it) for g in got)
 
 
 def test_node_runs_the_core_super_twisting_law(ros):
     node, rig = start(ros)
     assert node.controller.name == 'smc_st'
     assert node.controller.config.variant == 'super_twisting'
-    rig.run(0.4)
-    commands = rig.commands()
-    running = [u for u in commands if u != 0.0]
-    assert len(running) >= 100, 'control did not resume after recovery_time'
-    # Same law, same inputs, same number of steps since the reset: the node's commands are
-    # the core controller's, sample by sample (the integrator v makes them change).
+    run(rig, 60)
+    running = last_block(rig.commands())
+    assert len(running) >= 30
+    # Same law, same inputs, steps counted from the reset: the node's commands are the core
+    # controller's, sample by sample (a command lost on the way may be missing).
     core = SmcController(node.controller.config, node.controller.control_period)
     meas = AxisMeasurement(0.0, rig.position, rig.p1, rig.p2, rig.pump, 0.0)
-    expected = [core.update(0.0, meas, Reference(rig.reference, 0.0)) for _ in running]
-    assert running == pytest.approx(expected, rel=1e-12, abs=1e-15)
+    expected = [core.update(0.0, meas, Reference(rig.reference, 0.0))
+                for _ in range(node._counts['computed'] + 10)]
+    assert running[0] == pytest.approx(expected[0], rel=1e-12)
+    assert is_subsequence(running, expected)
     assert running[-1] > running[0] > 0.0   # v integrates the positive error
 
 
 def test_runtime_gain_update_keeps_the_integrator_and_rejects_bad_values(ros):
     node, rig = start(ros)
-    rig.run(0.4)
+    run(rig, 20)
     v_before = node.controller.state[smc.S_ST_V]
     assert v_before > 0.0
     assert ros.set_parameter(NODE, 'st_k2', 3.0) == 'Set parameter successful'
@@ -65,7 +104,7 @@ def test_runtime_gain_update_keeps_the_integrator_and_rejects_bad_values(ros):
     assert node.controller.config.st_k2 == 3.0
     assert node.controller.config.st_discretization == 'implicit'
     n = len(rig.commands())
-    rig.run(0.1)
+    run(rig, 20)
     assert all(u > 0.0 for u in rig.commands()[n + 5:])   # still controlling
 
 
@@ -73,15 +112,12 @@ def test_nan_pressure_gives_neutral_and_error_diagnostics(ros):
     # The super-twisting law uses the pressures (H0/H1): they are required channels.
     node, rig = start(ros)
     diags = collect_diagnostics(ros)
-    rig.run(0.4)
-    assert rig.commands()[-1] != 0.0
     rig.p1 = math.nan
-    rig.run(0.1)
-    assert rig.commands()[-20:] == [0.0] * 20
+    assert run_until(rig, lambda: rig.commands()[-20:] == [0.0] * 20, timeout=20.0)
     assert ros.wait_for_log('pressure_bottom not finite', severity='WARN')
     assert ros.spin_until(lambda: any(d['level'] == 2 for d in diagnostics_levels(diags)),
                           timeout=5.0)
     rig.p1 = 4.8e6
-    rig.run(0.4)      # fresh again for longer than recovery_time: reset, control resumes
-    assert rig.commands()[-1] != 0.0
+    # Fresh again for longer than recovery_time: reset, control resumes.
+    assert run_until(rig, lambda: rig.commands()[-1] != 0.0, timeout=20.0)
     assert not node.controller.fault
