@@ -68,8 +68,8 @@ PARAM_SIZE = 17
 # State vector of the law (S_FAULT is kinds.FAULT). S_DZ_POS/S_DZ_NEG: the dead-zone
 # estimates the compensation uses (the configured ones unless deadzone = adaptive).
 (S_FAULT, S_INIT, S_X_PREV, S_V_HAT, S_R_PREV, S_V_FF, S_INTEGRATOR, S_DZ_POS,
- S_DZ_NEG, S_DZ_TIMER) = range(10)
-STATE_SIZE = 10
+ S_DZ_NEG, S_DZ_TIMER, S_DZ_KNOWN) = range(11)
+STATE_SIZE = 11
 
 
 @dataclass(frozen=True)
@@ -228,8 +228,10 @@ def linear_law(p, s, t, meas, ref_pos, ref_vel):
         s[S_V_HAT] = 0.0
         s[S_V_FF] = 0.0
         s[S_INTEGRATOR] = 0.0
-        s[S_DZ_POS] = p[P_DZ_POS]
-        s[S_DZ_NEG] = p[P_DZ_NEG]
+        if s[S_DZ_KNOWN] == 0.0:   # else: estimates kept across a reset (keep_deadzone)
+            s[S_DZ_POS] = p[P_DZ_POS]
+            s[S_DZ_NEG] = p[P_DZ_NEG]
+            s[S_DZ_KNOWN] = 1.0
         s[S_DZ_TIMER] = 0.0
         s[S_INIT] = 1.0
     v_hat = derivative_step(s[S_V_HAT], s[S_X_PREV], x, p[P_TAU_V], period)
@@ -241,6 +243,9 @@ def linear_law(p, s, t, meas, ref_pos, ref_vel):
     e = ref_pos - x
     ev = p[P_KP] * e + p[P_FF_GAIN] * v_ff - v_hat
     u_max = p[P_U_MAX]
+    if p[P_DZ_ADAPT] == 0.0:   # fixed: the configured values (a runtime update applies now)
+        s[S_DZ_POS] = p[P_DZ_POS]
+        s[S_DZ_NEG] = p[P_DZ_NEG]
     dz_pos = s[S_DZ_POS]
     dz_neg = s[S_DZ_NEG]
     hi = u_max - dz_pos
@@ -260,7 +265,14 @@ class LinearController(KernelController):
     Args:
         params: Gains and open constants.
         control_period: Control period T [s] used by the backward-Euler discretization.
+
+    Attributes:
+        keep_deadzone: If true, ``reset()`` keeps the adapted dead-zone estimates (they describe
+            the valve, not the loop's transient state); the nodes set it, so that a sensor
+            glitch does not forget them. False by default: a reset run is reproducible.
     """
+
+    keep_deadzone = False
 
     kind = K.LINEAR
     name = 'linear'
@@ -273,9 +285,16 @@ class LinearController(KernelController):
             self.name = 'linear_adaptive'
         super().__init__(pack(params, control_period), STATE_SIZE)
 
+    def reset(self) -> None:
+        """Clear integrators, filters and the fault (the estimates too unless keep_deadzone)."""
+        known = self.state[[S_DZ_POS, S_DZ_NEG, S_DZ_KNOWN]].copy()
+        super().reset()
+        if self.keep_deadzone and self.config.deadzone == 'adaptive':
+            self.state[[S_DZ_POS, S_DZ_NEG, S_DZ_KNOWN]] = known
+
     def diagnostic_values(self) -> dict[str, str]:
         """Dead-zone estimates in use (the configured ones until the first sample)."""
-        if self.state[S_INIT] == 0.0:
+        if self.state[S_DZ_KNOWN] == 0.0:
             pos, neg = self.config.deadzone_pos, self.config.deadzone_neg
         else:
             pos, neg = self.state[S_DZ_POS], self.state[S_DZ_NEG]

@@ -18,15 +18,19 @@
         --params-file config/linear_controller.yaml -p axis:=compression
 
 Everything but the law lives in :mod:`hydroservo_ros.nodes.controller_common` (topics,
-QoS, stale and NaN handling, fault reset, parameters, diagnostics, shutdown).
+QoS, stale and NaN handling, fault reset, parameters, diagnostics, shutdown). With
+``deadzone: adaptive`` the node adds a second /diagnostics status,
+``linear_controller: <axis> dead zone``, with the estimates in use (so the recorder's bags hold
+them too), at the node's ``diagnostics_period``.
 """
 
 from __future__ import annotations
 
 from typing import Any
 
+from hydroservo_ros import messages
 from hydroservo_ros.control.linear import LinearController, LinearParams, NODE_NAME
-from hydroservo_ros.nodes.common import run
+from hydroservo_ros.nodes.common import DiagnosticsPublisher, run
 from hydroservo_ros.nodes.controller_common import ControllerNode, POSITION
 
 
@@ -36,9 +40,26 @@ class LinearControllerNode(ControllerNode):
     NODE_NAME = NODE_NAME
     LAW_PARAMS = LinearParams
 
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(**kwargs)
+        # The dead-zone estimates as their own status (controller_common stays untouched).
+        self._deadzone_diagnostics = DiagnosticsPublisher(self)
+        period = self.param_groups.objects[0].diagnostics_period
+        self._deadzone_timer = self.create_timer(period, self._publish_deadzone)
+
+    def _publish_deadzone(self) -> None:
+        values = self.controller.diagnostic_values()
+        if values.get('deadzone_mode') != 'adaptive':
+            return
+        self._deadzone_diagnostics.publish([messages.DiagnosticStatusData(
+            level=messages.OK, name=f'{self.get_name()}: {self.axis} dead zone',
+            message='adaptive dead-zone estimates', hardware_id=self.axis, values=values)])
+
     def make_controller(self, law: LinearParams, control_period: float) -> LinearController:
-        """Build the core P-PI controller."""
-        return LinearController(law, control_period)
+        """Build the core P-PI controller (adapted dead-zone estimates survive its resets)."""
+        controller = LinearController(law, control_period)
+        controller.keep_deadzone = True
+        return controller
 
     def required_channels(self, law: Any) -> tuple[int, ...]:
         """Return the channels the P-PI law uses: the position only."""
