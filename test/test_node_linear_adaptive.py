@@ -23,7 +23,7 @@ from ros_harness import CONFIG
 
 YAML = CONFIG / 'linear_controller.yaml'
 NODE = '/linear_controller'
-PERIOD = 0.01   # see test_node_smc_super_twisting.run: 10 ms samples on a loaded machine
+PERIOD = 0.03   # see test_node_smc_super_twisting.run: slow samples on a loaded machine
 
 
 def run(rig, samples):
@@ -50,7 +50,8 @@ def start(ros, **params):
                      diagnostics_period=0.2, deadzone_hold_time=0.05, **params)
     rig = ControllerRig(ros)
     # Discovery is not instant: feed samples until the node computes.
-    assert run_until(rig, lambda: node._counts['computed'] > 0), 'the node never left neutral'
+    assert run_until(rig, lambda: node._counts['computed'] > 0), \
+        f'the node never left neutral: {node._reason}, {node._counts}'
     return node, rig
 
 
