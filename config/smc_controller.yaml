@@ -36,9 +36,9 @@ smc_controller:
     # Super-twisting (variant super_twisting, docs/controllers.md): nu = kp e + k1 |e|^(1/2)
     # sign(e) + v + (H0/H1) v_ff, dv/dt = k2 sign(e), implicit Euler step.
     st_k1: 1.0                     # nu per m^(1/2)
-    st_k2: 1.0                     # nu per s
+    st_k2: 0.7                     # nu per s
     st_integrator_limit: 0.5       # bound of |v| (units of nu)
-    st_error_band: 1.0e-4          # m, v holds while |e| <= band (dead-zone handling)
+    st_error_band: 1.5e-4          # m, v holds while |e| <= band (dead-zone handling)
     st_discretization: implicit    # implicit (Brogliato et al. 2020) | explicit (forward Euler)
     # -- Node-level keys of the ROS node (hydroservo_ros.nodes.options.ControllerNodeOptions;
     # the lockstep loaders skip them). The node's other options (control_period,

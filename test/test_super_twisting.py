@@ -238,7 +238,7 @@ def test_super_twisting_on_the_nominal_bench_is_accurate_and_smooth():
 def test_integrator_anti_windup_at_saturation():
     # A position the valve cannot reach: the command saturates, and v must not wind up.
     params = dataclasses.replace(smc_params(None, 'super_twisting'), command_limit=0.5,
-                                 st_integrator_limit=5.0)
+                                 st_integrator_limit=5.0, st_k2=1.0)
     ctrl = SmcController(params, 1e-3)
     m = AxisMeasurement(0.0, 0.1, 4.0e6, 3.0e6, 1.01e7, 0.0)
     for k in range(2000):

@@ -134,14 +134,14 @@ class SmcParams:
     st_k1: float = param(1.0, 'nu/m^0.5', 'tuned (docs/controllers.md, super-twisting)',
                          'super-twisting gain k1 of k1 |e|^(1/2) sign(e)', low=0.0,
                          high=1.0e4)
-    st_k2: float = param(1.0, 'nu/s', 'tuned (docs/controllers.md, super-twisting)',
+    st_k2: float = param(0.7, 'nu/s', 'tuned (docs/controllers.md, super-twisting)',
                          'super-twisting integral gain k2 of dv/dt = k2 sign(e)', low=0.0,
                          high=1.0e6)
     st_integrator_limit: float = param(
         0.5, '', 'assumed (a few times f(d_z) and the feed-forward error)',
         'bound of |v|, the super-twisting integrator (units of nu)', low=0.0, high=10.0)
     st_error_band: float = param(
-        1.0e-4, 'm', 'assumed (dead-zone handling, docs/controllers.md)',
+        1.5e-4, 'm', 'assumed (dead-zone handling, docs/controllers.md)',
         'the super-twisting integrator holds while |e| <= this band: the dead zone makes the '
         'valve unable to produce flows below f(d_z), so exact convergence would be a limit '
         'cycle across the dead zone', low=0.0, high=0.01)
