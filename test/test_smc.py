@@ -196,7 +196,7 @@ def test_catalog_sets_variant_and_loads_file():
 
 def test_parameters_validated():
     with pytest.raises(ParameterError, match='variant'):
-        from_mapping(SmcParams, {'variant': 'super_twisting'})
+        from_mapping(SmcParams, {'variant': 'twisting'})  # super_twisting is valid now
     with pytest.raises(ParameterError, match='area_rod'):
         from_mapping(SmcParams, {'area_rod': 0.01, 'area_bottom': 0.005})
     with pytest.raises(ParameterError, match='1.0e\\+5'):
