@@ -205,3 +205,102 @@ def required_gains(bounds: Sequence[ProfileBound], bench: BenchParams, axis: str
         'ks33_bench': deadzone_bound(va.deadzone_pos, va.deadzone_neg),
         'ks33_controller': deadzone_bound(deadzone_pos, deadzone_neg),
     }
+
+
+# --- Super-twisting gain conditions (``smc-bounds --super-twisting``) ------------------------
+#
+# Law (variant super_twisting): nu = kp e + u_st + (H0/H1)^ v_ff, u_st = k1 |e|^(1/2) sign(e)
+# + v, v' = k2 sign(e). By eq (26), with the feed-forward, e' = -(H1/H0) (kp e + u_st) +
+# (H1/H0) w, w = dF_p/dt / (beta H1) + (H0/H1) (dx^0/dt - v_ff) (the quantity of (31), in
+# units of nu). In the controller's coordinate sigma = (H0/H1)^ e this is
+# sigma' = -Gamma u_st + Gamma w, Gamma = (H1/H0) / (H1/H0)^ the ratio of the bench's input
+# gain to the controller's, and k1 |e|^(1/2) = k1 ((H1/H0)^)^(1/2) |sigma|^(1/2). With
+# |d(Gamma w)/dt| <= L and Gamma in [Gm, GM], Levant's sufficient conditions (A. Levant,
+# "Sliding order and sliding accuracy in sliding mode control", Int. J. Control 58(6), 1993;
+# in the form of Levant, Int. J. Control 76(9/10), 2003) for the super-twisting algorithm are
+#     k2 > L / Gm,   k1_sigma^2 >= 4 L GM (k2 + L) / (Gm^2 (Gm k2 - L)),
+# which for Gm = GM = 1 is the familiar k2 > L, k1^2 >= 4 L (k2 + L) / (k2 - L). L is estimated
+# the way (31) is: by simulating the bench in closed loop with the configured super-twisting
+# law over the reference set and differentiating w = dF_p/dt / (beta H1) sample to sample.
+# The dead zone makes w jump (the flow switches on at f(d_z)), so L is reported twice: over
+# the sustained samples, and with the samples near a dead-zone crossing of the command
+# excluded (the Lipschitz part the super-twisting algorithm can reject; the jumps are what the
+# integrator's error band handles, docs/controllers.md).
+
+#: Samples this close to a dead-zone crossing of the command are excluded from L [s].
+DEADZONE_GUARD = 0.02
+
+
+def super_twisting_gains(lipschitz: float, gamma_min: float = 1.0,
+                         gamma_max: float = 1.0, k2: float | None = None
+                         ) -> tuple[float, float]:
+    """Levant's sufficient super-twisting gains for a disturbance of slope ``lipschitz``.
+
+    Args:
+        lipschitz: L, bound of |d/dt (Gamma w)| (units of u per second).
+        gamma_min: Lower bound Gm > 0 of the input-gain ratio.
+        gamma_max: Upper bound GM >= Gm.
+        k2: The integral gain to evaluate the k1 condition at (None: 1.5 L / Gm).
+
+    Returns:
+        (k2_min, k1_min): k2 must exceed k2_min; k1 (in sigma units) must be at least k1_min
+        for the given k2 (inf when k2 <= k2_min).
+    """
+    if not (lipschitz >= 0.0 and 0.0 < gamma_min <= gamma_max):
+        raise ValueError(f'need L >= 0 and 0 < Gm <= GM, got {lipschitz!r}, {gamma_min!r}, '
+                         f'{gamma_max!r}')
+    k2_min = lipschitz / gamma_min
+    if k2 is None:
+        k2 = 1.5 * k2_min
+    if k2 <= k2_min:
+        return k2_min, math.inf
+    k1_sq = 4.0 * lipschitz * gamma_max * (k2 + lipschitz) / (
+        gamma_min ** 2 * (gamma_min * k2 - lipschitz))
+    return k2_min, math.sqrt(k1_sq)
+
+
+def deadzone_crossing_mask(t: np.ndarray, command: np.ndarray, dz_pos: float, dz_neg: float,
+                           guard: float = DEADZONE_GUARD) -> np.ndarray:
+    """Mark the samples within ``guard`` s of the command entering or leaving the dead zone."""
+    region = np.where(command >= dz_pos, 1, np.where(command <= dz_neg, -1, 0))
+    change = np.flatnonzero(np.diff(region) != 0) + 1
+    mask = np.zeros(t.size, dtype=bool)
+    for k in change:
+        mask |= np.abs(t - t[k]) <= guard
+    return mask
+
+
+def super_twisting_profile(bench: BenchParams, axis: str, record: Any, params: Any,
+                           settle: float) -> dict:
+    """Slope of w = dF_p/dt / (beta H1) and the input-gain ratio on one simulated run."""
+    from hydroservo_ros.control import smc
+
+    p = L.pack_axis(bench, axis)
+    n = record.t.size
+    rate, h0, h1 = np.empty(n), np.empty(n), np.empty(n)
+    force_rate_and_h(p, np.ascontiguousarray(record.state),
+                     np.ascontiguousarray(record.command), rate, h0, h1)
+    w = rate / (p[L.BETA] * h1)
+    dt = float(record.t[1] - record.t[0])
+    slope = np.zeros(n)
+    slope[1:] = np.abs(np.diff(w)) / dt
+    cp = smc.pack(params, dt)
+    meas = record.measurement
+    ratio = np.array([smc.h_ratio(cp, meas[k, 0], record.command[k], meas[k, 1], meas[k, 2],
+                                  meas[k, 3]) for k in range(n)])
+    gamma = (h1 / h0) * ratio          # bench H1/H0 over the controller's (H1/H0)^
+    steady = ~transient_mask(record.t, record.reference_position, record.reference_velocity,
+                             settle)
+    va = bench.axis(axis).valve
+    smooth = steady & ~deadzone_crossing_mask(record.t, record.command, va.deadzone_pos,
+                                              va.deadzone_neg)
+    open_ = np.abs(record.command) > 0.0
+
+    def peak(values, mask):
+        return float(values[mask].max()) if mask.any() else math.nan
+
+    return {'lipschitz_sustained': peak(slope, steady),
+            'lipschitz_smooth': peak(slope, smooth),
+            'gamma_min': float(gamma[steady & open_].min()),
+            'gamma_max': float(gamma[steady & open_].max()),
+            'h_ratio_max': float(ratio.max())}

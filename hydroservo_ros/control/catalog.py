@@ -12,11 +12,11 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""The paper's controllers for the registry: linear, smc, smc_ff and smc_ff_sigmoid.
+"""Controllers for the registry: linear(_adaptive), smc, smc_ff, smc_ff_sigmoid, smc_st.
 
 Each factory loads the law's parameters from a ROS parameter file (the shipped
 config/linear_controller.yaml or config/smc_controller.yaml unless another path is given); the
-three sliding-mode names share one file and differ only by ``variant``. The controllers use
+four sliding-mode names share one file and differ only by ``variant``. The controllers use
 their own plant constants from those files, never the bench's: the bench argument of the
 factories is ignored on purpose.
 """
@@ -42,7 +42,8 @@ SMC_CONFIG = 'smc_controller.yaml'
 ROS_BUILTIN_KEYS = frozenset({'use_sim_time'})
 
 #: Sliding-mode variant of each catalog name.
-SMC_VARIANTS = {'smc': 'classic', 'smc_ff': 'feedforward', 'smc_ff_sigmoid': 'sigmoid'}
+SMC_VARIANTS = {'smc': 'classic', 'smc_ff': 'feedforward', 'smc_ff_sigmoid': 'sigmoid',
+                'smc_st': 'super_twisting'}
 
 
 def load_law_params(cls: type[T], path: str | Path, node_name: str) -> T:
@@ -83,6 +84,13 @@ def _linear(bench: BenchParams, axis: str, path: Path | None,
     return linear.LinearController(linear_params(path), period)
 
 
+def _linear_adaptive(bench: BenchParams, axis: str, path: Path | None,
+                     period: float) -> linear.LinearController:
+    params = dataclasses.replace(linear_params(path), deadzone='adaptive')
+    params.validate('')
+    return linear.LinearController(params, period)
+
+
 def _smc_factory(name: str) -> Any:
     def factory(bench: BenchParams, axis: str, path: Path | None,
                 period: float) -> smc.SmcController:
@@ -95,10 +103,15 @@ def entries() -> list[ControllerEntry]:
     return [
         ControllerEntry('linear', 'P-PI cascade with feed-forward and dead-zone compensation '
                         '(section 3.2)', _linear, LINEAR_CONFIG),
+        ControllerEntry('linear_adaptive', 'P-PI cascade with adaptive dead-zone compensation '
+                        '(section 6, ref. [23])', _linear_adaptive, LINEAR_CONFIG),
         ControllerEntry('smc', 'sliding mode nu = kp e + ks sign(e), eq (37)',
                         _smc_factory('smc'), SMC_CONFIG),
         ControllerEntry('smc_ff', 'sliding mode with model-based feed-forward, eqs (39)-(40)',
                         _smc_factory('smc_ff'), SMC_CONFIG),
         ControllerEntry('smc_ff_sigmoid', 'sliding mode with feed-forward and sigmoid, eqs (29), '
                         '(34)', _smc_factory('smc_ff_sigmoid'), SMC_CONFIG),
+        ControllerEntry('smc_st', 'super-twisting (second-order) sliding mode with the '
+                        'feed-forward of eqs (39)-(40), implicit discretization',
+                        _smc_factory('smc_st'), SMC_CONFIG),
     ]

@@ -34,11 +34,13 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import math
 from pathlib import Path
 import sys
 
 from hydroservo_ros.control.bounds import (deadzone_bound, DEFAULT_SETTLE, ks28_bound,
-                                           profile_bound, required_gains)
+                                           profile_bound, required_gains,
+                                           super_twisting_gains, super_twisting_profile)
 from hydroservo_ros.control.catalog import smc_params
 from hydroservo_ros.control.simple import OpenLoop, OpenLoopParams
 from hydroservo_ros.control.smc import SmcController
@@ -129,11 +131,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--config', type=Path, default=None, metavar='YAML',
                         help='SMC parameter file (default: config/smc_controller.yaml)')
     parser.add_argument('--variant', default=None, choices=('classic', 'feedforward',
-                                                            'sigmoid'),
+                                                            'sigmoid', 'super_twisting'),
                         help="controller simulated for UB_dFp (default: the file's)")
     parser.add_argument('--settle', type=float, default=DEFAULT_SETTLE, metavar='S',
                         help='samples this long after a reference jump count as transient '
                         f'[s] (default: {DEFAULT_SETTLE:g})')
+    parser.add_argument('--super-twisting', action='store_true',
+                        help="also report Levant's gain conditions of the super-twisting law "
+                             '(st_k1, st_k2 of the file)')
     add_sweep_arguments(parser)
 
 
@@ -152,10 +157,74 @@ def run(args: argparse.Namespace) -> int:
         print(f'smc-bounds: {exc}', file=sys.stderr)
         return 2
     print(format_report(result, args.axis, args.settle))
+    if getattr(args, 'super_twisting', False):
+        print(format_super_twisting_report(evaluate_super_twisting(
+            bench, args.axis, args.config, args.settle)))
     if getattr(args, 'vary', None) is not None:
         return run_sweep(args, bench)
     ks = result['params'].ks
     return 0 if ks > result['ks31_sustained'] and ks > result['ks33_bench'] else 1
+
+
+# --- Super-twisting gain conditions (``smc-bounds --super-twisting``): the formulas are in
+# hydroservo_ros.control.bounds (super_twisting_gains, super_twisting_profile); the
+# simulations of the reference set are here.
+
+def evaluate_super_twisting(bench: BenchParams, axis: str = 'compression',
+                            config: Path | None = None, settle: float = DEFAULT_SETTLE,
+                            duration: float = 20.0) -> dict:
+    """Simulate the reference set with the super-twisting law; Levant's gain conditions.
+
+    Returns:
+        A dict with 'params', 'profiles' (name -> :func:`super_twisting_profile`), 'L_smooth',
+        'L_sustained', 'gamma_min', 'gamma_max', and the required gains 'k2_min',
+        'k1_min' (in e units, nu per m^(1/2), at the configured k2) for L_smooth, and
+        'k2_min_jumps', 'k1_min_jumps' for L_sustained (dead-zone jumps included).
+    """
+    params = smc_params(config, 'super_twisting')
+    profiles = {}
+    for name, case in paper_profiles(bench, axis).items():
+        rec = run_axis(bench, axis, SmcController(params), case.profile, duration)
+        profiles[name] = super_twisting_profile(bench, axis, rec, params, settle)
+    gm = min(v['gamma_min'] for v in profiles.values())
+    gmax = max(v['gamma_max'] for v in profiles.values())
+    ratio = max(v['h_ratio_max'] for v in profiles.values())
+    out = {'params': params, 'profiles': profiles, 'gamma_min': gm, 'gamma_max': gmax}
+    for key, suffix in (('lipschitz_smooth', ''), ('lipschitz_sustained', '_jumps')):
+        lip = max(v[key] for v in profiles.values())
+        k2_min, k1_sigma = super_twisting_gains(lip, gm, gmax, params.st_k2)
+        out['L' + ('_smooth' if not suffix else '_sustained')] = lip
+        out['k2_min' + suffix] = k2_min
+        # k1 |e|^(1/2) = k1 (H1/H0)^(1/2) |sigma|^(1/2): the largest H0/H1 is the worst case.
+        out['k1_min' + suffix] = k1_sigma * math.sqrt(ratio)
+    return out
+
+
+def format_super_twisting_report(result: dict) -> str:
+    """Text report of :func:`evaluate_super_twisting`."""
+    prm = result['params']
+    lines = [f'Super-twisting gain conditions (Levant), configured k1 = {prm.st_k1:g} '
+             f'nu/m^0.5, k2 = {prm.st_k2:g} nu/s',
+             f'{"reference":10s} {"L sustained [1/s]":>18s} {"L w/o dead-zone [1/s]":>22s} '
+             f'{"Gamma min":>10s} {"Gamma max":>10s}']
+    for name, v in result['profiles'].items():
+        lines.append(f'{name:10s} {v["lipschitz_sustained"]:18.4g} '
+                     f'{v["lipschitz_smooth"]:22.4g} {v["gamma_min"]:10.4g} '
+                     f'{v["gamma_max"]:10.4g}')
+    lines += [
+        'w = dFp/dt / (beta H1) (units of nu); L = max |dw/dt| in sustained tracking; Gamma = '
+        "bench H1/H0 over the controller's",
+        f'  without dead-zone crossings: L = {result["L_smooth"]:.4g} -> k2 > '
+        f'{result["k2_min"]:.4g} ({_verdict(prm.st_k2, result["k2_min"])}), k1 >= '
+        f'{result["k1_min"]:.4g} at the configured k2 '
+        f'({_verdict(prm.st_k1, result["k1_min"])})',
+        f'  dead-zone jumps included: L = {result["L_sustained"]:.4g} -> k2 > '
+        f'{result["k2_min_jumps"]:.4g} ({_verdict(prm.st_k2, result["k2_min_jumps"])}), '
+        f'k1 >= {result["k1_min_jumps"]:.4g}',
+        '  (the dead zone makes w jump: no finite L covers it; the integrator error band '
+        'handles it, docs/controllers.md)',
+    ]
+    return '\n'.join(lines)
 
 
 # --- Bounds from a sweep over bench variants (``smc-bounds --vary ...``) ---------------------
