@@ -5,6 +5,10 @@
 # Write numbers with an exponent sign (1.0e+5, 1.0e-3): PyYAML reads 1.0e5 as a string.
 can_bridge:
   ros__parameters:
+    # executor (events | single, read-only, default events) is not set here, so that
+    # `-p executor:=single` works with this file (a node's own section beats -p): events
+    # spins rclpy's EventsExecutor (about 1/4 of the CPU at 1 kHz), single the
+    # SingleThreadedExecutor.
     interface: socketcan          # python-can interface; 'virtual' for in-process tests
     channel: can0
     bitrate: 500000               # bit/s (socketcan: set with ip link ... bitrate 500000)

@@ -4,6 +4,10 @@
 # exponent (1.0e+5): PyYAML reads 1.0e5 as a string.
 linear_controller:
   ros__parameters:
+    # executor (events | single, read-only, default events) is not set here, so that
+    # `-p executor:=single` works with this file (a node's own section beats -p): events
+    # spins rclpy's EventsExecutor (about 1/4 of the CPU at 1 kHz), single the
+    # SingleThreadedExecutor.
     # Gains of eq (36). T = 0.002 s is read as the integral time of kv (1 + 1/(Ti s)).
     kp: 1.0                        # 1/s, outer P: velocity reference per metre of error
     kv: 0.108                      # s/m, inner PI proportional gain (command per m/s)

@@ -8,6 +8,10 @@
 # the bench parameters are read-only. Units: s.
 plant_sim:
   ros__parameters:
+    # executor (events | single, read-only, default events) is not set here, so that
+    # `-p executor:=single` works with this file (a node's own section beats -p): events
+    # spins rclpy's EventsExecutor (about 1/4 of the CPU at 1 kHz), single the
+    # SingleThreadedExecutor.
     # a valve command received longer ago than this is replaced by neutral (0.0);
     # allowed [0.001, 10] s
     command_timeout: 0.1

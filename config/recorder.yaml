@@ -5,6 +5,10 @@
 # output, storage and topics are read-only (set at start-up).
 recorder:
   ros__parameters:
+    # executor (events | single, read-only, default events) is not set here, so that
+    # `-p executor:=single` works with this file (a node's own section beats -p): events
+    # spins rclpy's EventsExecutor (about 1/4 of the CPU at 1 kHz), single the
+    # SingleThreadedExecutor.
     # output (the bag directory to create, must not exist; default '': hydroservo_<date>_<time>
     # in the working directory) is deliberately not set here: a node's own section in a
     # parameter file beats -p on the command line, so leaving it out is what makes

@@ -5,6 +5,10 @@
 # Units: m, m/s, Hz, s. Write floats with a signed exponent (1.0e+5).
 reference:
   ros__parameters:
+    # executor (events | single, read-only, default events) is not set here, so that
+    # `-p executor:=single` works with this file (a node's own section beats -p): events
+    # spins rclpy's EventsExecutor (about 1/4 of the CPU at 1 kHz), single the
+    # SingleThreadedExecutor.
     # axis (compression | traction, read-only, default compression) is deliberately not set
     # here: a node's own section in a parameter file beats -p on the command line, so
     # leaving it out is what makes `-p axis:=traction` work with this file.

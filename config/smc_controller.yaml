@@ -4,6 +4,10 @@
 # Units are SI. Write floats with a signed exponent (1.0e+5): PyYAML reads 1.0e5 as a string.
 smc_controller:
   ros__parameters:
+    # executor (events | single, read-only, default events) is not set here, so that
+    # `-p executor:=single` works with this file (a node's own section beats -p): events
+    # spins rclpy's EventsExecutor (about 1/4 of the CPU at 1 kHz), single the
+    # SingleThreadedExecutor.
     variant: sigmoid               # classic: eq (37); feedforward: eq (39); sigmoid: eq (29)+(34)
     h_ratio: approx                # approx: H0/H1 = A1/Phi1 (eq 40); exact: eq (21)
     kp: 4.5                        # 1/m, eq (38)

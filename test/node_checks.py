@@ -51,11 +51,17 @@ def check_parameters(node: Any, classes: Iterable[type], files: Iterable[tuple[P
         overrides: Values given with -p (for keys the files do not set).
     """
     from rclpy.parameter import Parameter
+
+    from hydroservo_ros.nodes.options import SPIN_READ_ONLY, SpinOptions
+    # every node also has the read-only executor parameter (ParameterGroups adds it)
+    classes = list(classes)
+    if SpinOptions not in classes:
+        classes.append(SpinOptions)
     expected: dict[str, Any] = {}
     for path, section in files:
         expected.update(yaml_values(path, section))
     expected.update(overrides or {})
-    read_only = tuple(read_only)
+    read_only = tuple(read_only) + SPIN_READ_ONLY
     declared = set()
     for cls in classes:
         for name, kind, spec, default in iter_specs(cls):

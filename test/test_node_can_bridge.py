@@ -671,14 +671,17 @@ def test_threaded_receive_hands_samples_to_the_executor(ros, tmp_path):
 
 # -- the process: SIGINT and SIGTERM --------------------------------------------------------------
 
+@pytest.mark.parametrize('executor, spun', [('events', 'EventsExecutor'),
+                                            ('single', 'SingleThreadedExecutor')])
 @pytest.mark.parametrize('signum', [signal.SIGINT, signal.SIGTERM])
 def test_process_stops_on_signal_with_neutral_frames_and_exit_code_0(ros, processes, tmp_path,
-                                                                     signum):
+                                                                     signum, executor, spun):
     ch = channel('proc')
     raw = tmp_path / 'frames.asc'
     # long command timeout: the last neutral frames can only come from the shutdown path
     path = bridge_file(tmp_path, ch, command_timeout=1.0, raw_log_file=str(raw))
-    proc = processes(['can_bridge', '--ros-args', '--params-file', str(path)])
+    proc = processes(['can_bridge', '--ros-args', '--params-file', str(path),
+                      '-p', f'executor:={executor}'])
     lc = LifecycleClient(ros, NODE, timeout=60.0)            # the process may start slowly
     assert lc.change('configure') and lc.change('activate'), proc.output()
     for axis in AXES:
@@ -691,9 +694,10 @@ def test_process_stops_on_signal_with_neutral_frames_and_exit_code_0(ros, proces
         drive(ros, 0.02, compression=0.3, traction=-0.3)
     rc = proc.proc.wait(timeout=15.0)
     out = proc.output()
-    assert rc == 0, out
+    assert rc == 0, out                        # never 139 (SIGSEGV at exit)
     for bad in ('Traceback', 'RCLError', 'context is invalid'):
         assert bad not in out, out
+    assert f'executor {executor}: spinning {spun}' in out, out
     assert 'finalized: neutral sent, bus closed' in out, out
     codec = new_codec()
     frames = list(can.ASCReader(str(raw)))

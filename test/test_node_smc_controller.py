@@ -246,21 +246,24 @@ def test_exception_in_a_callback_publishes_neutral_and_propagates(ros, monkeypat
 
 
 # -- the console script as a real process --------------------------------------------------------
+@pytest.mark.parametrize('executor, spun', [('events', 'EventsExecutor'),
+                                            ('single', 'SingleThreadedExecutor')])
 @pytest.mark.parametrize('signum', [signal.SIGINT, signal.SIGTERM])
 def test_signal_stops_the_process_with_a_final_neutral_command(ros, processes, tmp_path,
-                                                               signum):
+                                                               signum, executor, spun):
     # The shipped file, then CALM: a loaded machine must not make the node neutral just
     # before the signal (the final neutral command would then prove nothing).
     calm = tmp_path / 'calm.yaml'
     calm.write_text(f'{NAME}:\n  ros__parameters:\n    stale_timeout: 2.0\n')
-    proc = processes([NAME, *ros_args(YAML, calm)])
+    proc = processes([NAME, *ros_args(YAML, calm, executor=executor)])
     rig = ControllerRig(ros, timeout=30.0)
     assert rig.run_until(lambda: rig.commands() and rig.commands()[-1] != 0.0, timeout=30.0), \
         proc.output()
     code = rig.stop_while_driven(proc, signum)
     output = proc.output()
-    assert code == 0, output
+    assert code == 0, output                   # never 139 (SIGSEGV at exit)
     assert 'Traceback' not in output, output
+    assert f'executor {executor}: spinning {spun}' in output, output
     assert 'shutdown: neutral published' in output
     # Samples kept coming until the end: the last command is the one of the shutdown.
     assert rig.commands()[-1] == 0.0

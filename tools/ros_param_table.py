@@ -78,7 +78,9 @@ def node_table(node: str, files: str, classes: tuple, read_only: tuple[str, ...]
     lines = [f'#### {node}', '', f'Parameter file: {files}.', '',
              '| parameter | type | default | unit | allowed | set at run time | description |',
              '|---|---|---|---|---|---|---|']
-    for cls in classes:
+    # every node also has SpinOptions (ParameterGroups adds it, read-only)
+    read_only = tuple(read_only) + options.SPIN_READ_ONLY
+    for cls in tuple(classes) + (options.SpinOptions,):
         for name, kind, spec, default in iter_specs(cls):
             unit = '' if spec.unit in ('', '-') else spec.unit
             allowed = spec.range_text()

@@ -75,7 +75,7 @@ import can
 from hydroservo_ros.can.codec import (AXIS_QUANTITIES, BusMapping, DecodedFrame, E2EParams,
                                       FrameCodec, FrameStatus, load_database)
 from hydroservo_ros.model.measurement import AXES, AxisMeasurement
-from hydroservo_ros.params import load_params, param, ParameterError
+from hydroservo_ros.params import load_split, param, ParameterError
 
 NODE_NAME = 'can_bridge'
 #: SocketCAN error class bit of a bus-off error frame (linux/can/error.h CAN_ERR_BUSOFF).
@@ -193,14 +193,18 @@ def resolve_config_file(name: str, base_dir: str | Path | None = None) -> Path:
 def load_bridge_params(path: str | Path | None = None) -> BridgeParams:
     """Load and validate the ``can_bridge`` section of a ROS parameter file.
 
+    The node's own ``executor`` key (:class:`hydroservo_ros.nodes.options.SpinOptions`) is
+    validated too, then left to the node.
+
     Args:
         path: Parameter file; None for the shipped config/can_bridge.yaml.
 
     Raises:
         ParameterError: naming the file, the parameter, its value and the allowed values.
     """
-    return load_params(BridgeParams, path or default_config_dir() / 'can_bridge.yaml',
-                       NODE_NAME)
+    from hydroservo_ros.nodes.options import SpinOptions     # rclpy-free, like this module
+    return load_split(path or default_config_dir() / 'can_bridge.yaml', NODE_NAME,
+                      BridgeParams, SpinOptions)[0]
 
 
 def open_bus(interface: str, channel: str, bitrate: int) -> can.BusABC:

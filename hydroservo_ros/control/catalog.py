@@ -30,7 +30,7 @@ from typing import Any, TypeVar
 from hydroservo_ros.control import linear, smc
 from hydroservo_ros.control.registry import ControllerEntry
 from hydroservo_ros.model.parameters import BenchParams, default_config_path
-from hydroservo_ros.nodes.options import ControllerNodeOptions
+from hydroservo_ros.nodes.options import ControllerNodeOptions, SpinOptions
 from hydroservo_ros.params import from_mapping, ParameterError, read_ros_params, split_mapping
 
 T = TypeVar('T')
@@ -49,7 +49,8 @@ def load_law_params(cls: type[T], path: str | Path, node_name: str) -> T:
     """Load law parameters ``cls`` from the ``node_name`` section of a ROS parameter file.
 
     The controller nodes keep their own options (:class:`ControllerNodeOptions`: axis,
-    timeouts) in the same flat namespace; those are validated too, then left to the node.
+    timeouts; :class:`SpinOptions`: executor) in the same flat namespace; those are validated
+    too, then left to the node.
     Any other unknown key is an error.
 
     Raises:
@@ -58,8 +59,9 @@ def load_law_params(cls: type[T], path: str | Path, node_name: str) -> T:
     data = {k: v for k, v in read_ros_params(path, node_name).items()
             if k not in ROS_BUILTIN_KEYS}
     try:
-        options, law = split_mapping(data, ControllerNodeOptions, cls)
+        options, spin, law = split_mapping(data, ControllerNodeOptions, SpinOptions, cls)
         from_mapping(ControllerNodeOptions, options)
+        from_mapping(SpinOptions, spin)
         return from_mapping(cls, law)
     except ParameterError as exc:
         raise ParameterError(f'{path}: {exc}') from None

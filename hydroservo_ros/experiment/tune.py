@@ -66,7 +66,7 @@ from hydroservo_ros.experiment.sweep import (add_controller_config_arguments,
                                              controller_config, Progress, uncertainty_specs)
 from hydroservo_ros.experiment.uncertainty import generate, round_yaml
 from hydroservo_ros.model.parameters import BenchParams, default_config_path, load_bench
-from hydroservo_ros.nodes.options import ControllerNodeOptions
+from hydroservo_ros.nodes.options import ControllerNodeOptions, SpinOptions
 from hydroservo_ros.params import (format_number, ParameterError, read_ros_params, spec_of,
                                    to_commented_yaml)
 import numpy as np
@@ -326,7 +326,8 @@ def node_keys_text(path: Path | None, node: str) -> list[str]:
         data = read_ros_params(path, node)
     except ParameterError:
         return []
-    node_keys = {f.name for f in dataclasses.fields(ControllerNodeOptions)} | ROS_BUILTIN_KEYS
+    node_keys = ({f.name for f in dataclasses.fields(ControllerNodeOptions)}
+                 | {f.name for f in dataclasses.fields(SpinOptions)} | ROS_BUILTIN_KEYS)
     lines = []
     for key, value in data.items():
         if key not in node_keys:

@@ -46,6 +46,16 @@ Shutdown
     from whatever primary state it is in (its ``on_shutdown(state)`` callback sends the
     neutral commands), unless it is finalized already.
 
+Executor
+    Every node has the read-only parameter ``executor``: ``events`` (default) spins
+    ``rclpy.experimental.EventsExecutor``, which at 1 kHz costs about a quarter of the CPU of
+    the ``SingleThreadedExecutor`` (``single``); an rclpy without it falls back to
+    ``single``. The executor is shut down, and lets go of the node, before the final work:
+    an EventsExecutor that still holds the node when the context is shut down crashes the
+    process at exit. The EventsExecutor of rclpy 7.1.6 fails (``SystemError: null argument
+    to internal routine``) on subscription callbacks that take ``(msg, MessageInfo)``: the
+    nodes' callbacks take the message only.
+
 Logging
     :class:`RosLogHandler` forwards Python ``logging`` records to a node's ROS logger, so a
     core that reports through ``logging`` (the CAN bridge core) stays free of rclpy while its
@@ -62,12 +72,17 @@ from typing import Any, Callable, Iterable, Mapping, Sequence
 
 from hydroservo_ros import messages, topics
 from hydroservo_ros.model.measurement import AXES
+from hydroservo_ros.nodes.options import SPIN_READ_ONLY, SpinOptions
 from hydroservo_ros.params import from_flat, iter_specs, ParameterError, ParamSpec
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
 import rclpy
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
+try:
+    from rclpy.experimental import EventsExecutor
+except ImportError:     # rclpy before 7.1 (Jazzy) has no EventsExecutor
+    EventsExecutor = None
 from rclpy.lifecycle import LifecycleNode
 from rclpy.logging import get_logger
 from rclpy.node import Node
@@ -151,9 +166,11 @@ class ParameterGroups:
     """The ROS parameters of a node, declared from one or more parameter dataclasses.
 
     The dataclasses share the node's namespace: each top-level field name belongs to one
-    class (e.g. the controller node options and the law's gains). Construction declares every
-    leaf (dotted names for nested groups) and validates the whole set; :meth:`on_set` is the
-    node's ``add_on_set_parameters_callback``.
+    class (e.g. the controller node options and the law's gains). :class:`SpinOptions` (the
+    read-only ``executor`` parameter every node has) is always added after them; it is left
+    out of :attr:`objects` and of ``on_change`` (read it with :meth:`get`). Construction
+    declares every leaf (dotted names for nested groups) and validates the whole set;
+    :meth:`on_set` is the node's ``add_on_set_parameters_callback``.
 
     Args:
         node: The node.
@@ -173,8 +190,11 @@ class ParameterGroups:
                  on_change: Callable[[list[Any], list[Any]], None] | None = None) -> None:
         self._node = node
         self._classes = list(classes)
+        self._count = len(self._classes)        # the caller's classes: those of `objects`
+        if SpinOptions not in self._classes:
+            self._classes.append(SpinOptions)
         self._on_change = on_change
-        self._read_only = tuple(read_only)
+        self._read_only = tuple(read_only) + SPIN_READ_ONLY
         self.specs: dict[str, tuple[int, Any, ParamSpec]] = {}
         self.values: list[dict[str, Any]] = [{} for _ in self._classes]
         for index, cls in enumerate(self._classes):
@@ -184,8 +204,13 @@ class ParameterGroups:
                 self.specs[name] = (index, kind, spec)
                 self.values[index][name] = self._declare(name, kind, spec, default)
         check_unknown_overrides(node)
-        self.objects: list[Any] = [self._build(i, v) for i, v in enumerate(self.values)]
+        self._objects: list[Any] = [self._build(i, v) for i, v in enumerate(self.values)]
         node.add_on_set_parameters_callback(self.on_set)
+
+    @property
+    def objects(self) -> list[Any]:
+        """The current validated objects of the node's classes, in their order."""
+        return self._objects[:self._count]
 
     def is_read_only(self, name: str) -> bool:
         """Return True if ``name`` was declared read-only."""
@@ -211,7 +236,7 @@ class ParameterGroups:
 
     def get(self, cls: type) -> Any:
         """Return the current validated object of dataclass ``cls``."""
-        return self.objects[self._classes.index(cls)]
+        return self._objects[self._classes.index(cls)]
 
     def flat(self) -> dict[str, Any]:
         """Return every parameter of the groups by dotted name (for the config topic)."""
@@ -234,7 +259,7 @@ class ParameterGroups:
                                      f'range {spec.range_text()}')
             proposed[index][name] = value
         touched = {self.specs[name][0] for name in changes}
-        return [self._build(i, proposed[i]) if i in touched else self.objects[i]
+        return [self._build(i, proposed[i]) if i in touched else self._objects[i]
                 for i in range(len(self._classes))]
 
     def on_set(self, parameters: list[Any]) -> SetParametersResult:
@@ -245,12 +270,12 @@ class ParameterGroups:
         try:
             objects = self.validate(changes)
             if self._on_change is not None:
-                self._on_change(list(self.objects), objects)
+                self._on_change(self.objects, objects[:self._count])
         except (ParameterError, ValueError) as exc:
             return SetParametersResult(successful=False, reason=str(exc))
         for name, value in changes.items():
             self.values[self.specs[name][0]][name] = value
-        self.objects = objects
+        self._objects = objects
         return SetParametersResult(successful=True)
 
 
@@ -530,9 +555,43 @@ def final_work(node: Node) -> None:
         node.on_shutdown()
 
 
-def spin_until_stopped(node: Node, stop: threading.Event) -> None:
-    """Spin ``node`` until ``stop`` is set or the context is shut down."""
-    executor = SingleThreadedExecutor(context=node.context)
+def executor_kind(node: Node) -> str:
+    """Return the executor a node asks for: its ``executor`` parameter, else 'events'."""
+    if node.has_parameter('executor'):
+        return str(node.get_parameter('executor').value)
+    return SpinOptions.executor
+
+
+def make_executor(kind: str, context: Any) -> Executor:
+    """Return a new executor of ``kind`` ('events' or 'single') for ``context``.
+
+    'events' is ``rclpy.experimental.EventsExecutor`` where this rclpy has it, else the
+    ``SingleThreadedExecutor`` (logged by :func:`spin_until_stopped`).
+    """
+    if kind == 'events' and EventsExecutor is not None:
+        return EventsExecutor(context=context)
+    return SingleThreadedExecutor(context=context)
+
+
+def spin_until_stopped(node: Node, stop: threading.Event, kind: str | None = None) -> None:
+    """Spin ``node`` until ``stop`` is set or the context is shut down.
+
+    Both executors return from ``spin_once(timeout)`` after one callback or the timeout, so
+    the stop flag is seen within :data:`STOP_POLL_PERIOD`. The executor lets go of the node
+    and is shut down before anything else happens: an EventsExecutor that still holds a
+    node when the context is shut down crashes the process at exit (SIGSEGV).
+
+    Args:
+        node: The node.
+        stop: Set by the signal handler.
+        kind: 'events' or 'single'; None for the node's ``executor`` parameter.
+    """
+    kind = executor_kind(node) if kind is None else kind
+    executor = make_executor(kind, node.context)
+    if kind == 'events' and EventsExecutor is None:
+        node.get_logger().warning('executor events: this rclpy has no EventsExecutor; '
+                                  'spinning the SingleThreadedExecutor')
+    node.get_logger().info(f'executor {kind}: spinning {type(executor).__name__}')
     executor.add_node(node)
     try:
         while node.context.ok() and not stop.is_set():

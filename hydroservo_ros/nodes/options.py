@@ -31,6 +31,18 @@ from hydroservo_ros.params import param
 
 #: Storage plugins of the recorder (those of hydroservo_ros.experiment.bag.STORAGES).
 STORAGES = ('mcap', 'sqlite3')
+#: Executors a node can spin (:func:`hydroservo_ros.nodes.common.make_executor`).
+EXECUTORS = ('events', 'single')
+
+
+@dataclass(frozen=True)
+class SpinOptions:
+    """How a node is spun: a parameter of every node (declared by ParameterGroups)."""
+
+    executor: str = param(
+        'events', '-', 'issue 10 (measured: 1/4 of the CPU of single at 1 kHz)',
+        'events: rclpy.experimental.EventsExecutor (single where this rclpy lacks it); '
+        'single: rclpy SingleThreadedExecutor', choices=EXECUTORS)
 
 
 @dataclass(frozen=True)
@@ -115,6 +127,8 @@ class RecorderParams:
                                       'period of the /diagnostics status', low=0.1, high=60.0)
 
 
+#: Read-only parameters every node has (:class:`SpinOptions`).
+SPIN_READ_ONLY = ('executor',)
 #: Read-only parameters of each node (dotted names, or prefixes ending with '.'): set them in
 #: the parameter file or with -p at start-up; ``ros2 param set`` refuses them.
 CONTROLLER_READ_ONLY = ('axis',)
