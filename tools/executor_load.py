@@ -24,9 +24,11 @@ For each executor, plant_sim (config/bench.yaml + plant_sim.yaml), reference
 /proc/<pid>/stat over the window and counts the /compression/position and /reference
 messages a probe receives (spun by the EventsExecutor where rclpy has it, the cheaper
 one: the probe shares the two cores). The processes are then stopped with SIGINT and
-their exit codes printed. The DDS graph is private (a random domain,
-shared memory, localhost). Other load on the machine changes the numbers: the load
-average is printed with them.
+their exit codes printed. plant_sim's own achieved tick rate (its /diagnostics
+``achieved_rate_hz``) gives the CPU time per simulation tick, the figure that stays
+comparable when the machine is saturated (a starved process uses less CPU and ticks
+less). The DDS graph is private (a random domain, shared memory, localhost). Other load on
+the machine changes the numbers: the load average is printed with them.
 """
 
 from __future__ import annotations
@@ -71,6 +73,7 @@ def cpu_seconds(pid: int) -> float:
 def measure(executor: str, seconds: float, warmup: float) -> None:
     """Run the three nodes with ``executor`` and print CPU %, rate and error."""
     import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
     from sensor_msgs.msg import JointState
 
     from hydroservo_ros import topics
@@ -95,6 +98,15 @@ def measure(executor: str, seconds: float, warmup: float) -> None:
                              qos_for(topics.position(axis), subscriber=True))
     node.create_subscription(JointState, topics.reference(axis), counter('reference'),
                              qos_for(topics.reference(axis), subscriber=True))
+    plant_rates: list[float] = []
+
+    def on_diagnostics(msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            if status.name.endswith(': simulation'):
+                plant_rates.extend(float(kv.value) for kv in status.values
+                                   if kv.key == 'achieved_rate_hz')
+    node.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, on_diagnostics,
+                             qos_for(topics.DIAGNOSTICS, subscriber=True))
     spinner = make_executor('events', context)
     spinner.add_node(node)
 
@@ -108,6 +120,7 @@ def measure(executor: str, seconds: float, warmup: float) -> None:
             spin(0.1)
         spin(warmup)
         counts.update(position=0, reference=0)
+        plant_rates.clear()
         cpu0 = {n: cpu_seconds(p.pid) for n, p in procs.items()}
         t0 = time.monotonic()
         spin(seconds)
@@ -134,6 +147,11 @@ def measure(executor: str, seconds: float, warmup: float) -> None:
     for name in procs:
         print(f'  {name:15s} CPU {100.0 * (cpu1[name] - cpu0[name]) / wall:6.1f} %   '
               f'exit code {codes[name]}')
+    if plant_rates:
+        rate = sum(plant_rates) / len(plant_rates)
+        cpu = (cpu1['plant_sim'] - cpu0['plant_sim']) / wall
+        print(f'  plant_sim ticks {rate:7.1f} Hz (its /diagnostics), '
+              f'{1e6 * cpu / rate:.0f} us CPU per tick')
     for key in counts:
         print(f'  /{axis}/{key:10s} {counts[key] / wall:7.1f} Hz received by the probe')
 
