@@ -38,7 +38,8 @@ Keeping every sample
     ``RECORDER_DEPTH`` messages (1 s at 1 kHz; the reliability and durability stay the
     table's, best effort on the sensors to match their publishers) instead of the table's 5
     or 10: a scheduling gap of the recorder shorter than that loses nothing. The node spins
-    with rclpy's EventsExecutor (the executor in C++: a fraction of the SingleThreadedExecutor's
+    with rclpy's EventsExecutor by default (parameter ``executor``; in C++: a fraction of the
+    SingleThreadedExecutor's
     cost per message) and the callback does nothing but hand the serialized bytes to the
     writer, stamped with the system clock (``time.time_ns``, as ``ros2 bag record`` without
     ``--use-sim-time``; the node clock when ``use_sim_time`` is set at start-up). Measured with
@@ -63,7 +64,6 @@ from hydroservo_ros.nodes.common import (BenchNode, ConfigPublisher, Diagnostics
                                          now_ns, ParameterGroups, qos_for, RECORDER, run)
 from hydroservo_ros.nodes.options import RECORDER_READ_ONLY, RecorderParams
 from hydroservo_ros.params import ParameterError
-from rclpy.executors import Executor
 from rclpy.qos import HistoryPolicy, QoSProfile
 import yaml
 
@@ -175,16 +175,6 @@ class RecorderNode(BenchNode):
             self._diag_timer = self.create_timer(params.diagnostics_period,
                                                  self._publish_diagnostics)
         self._params = params
-
-    def make_executor(self) -> Executor:
-        """Return rclpy's EventsExecutor (see the module docstring), else the default one."""
-        try:
-            from rclpy.experimental import EventsExecutor
-        except ImportError:   # an rclpy without it: record with the SingleThreadedExecutor
-            self.get_logger().warning('rclpy.experimental.EventsExecutor is not available: '
-                                      'the SingleThreadedExecutor may drop samples at 1 kHz')
-            return super().make_executor()
-        return EventsExecutor(context=self.context)
 
     def _callback(self, topic: str):
         connection = self._connections[topic]
