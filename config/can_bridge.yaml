@@ -11,19 +11,20 @@ can_bridge:
     dbc_file: bench.dbc           # relative to this file's directory, then config/
     command_rate_hz: 500.0        # valve command frames per axis and second
     command_timeout: 0.05         # s; an older command is sent as neutral (0.0)
-    sensor_timeout: 0.1           # s; older sensor values are reported stale
+    sensor_timeout: 0.1           # s; an older sensor value: sensor loss, neutral, ERROR
+    sensor_recovery_window: 0.2   # s of fresh sensors before commands pass again
     bus_state_poll_interval: 0.1  # s
     send_timeout: 1.0e-2          # s, per bus.send call
     raw_log_file: ''              # .asc or .blf raw frame log; empty = off
     reconnect:
-      initial_backoff: 0.1        # s, doubled after each failed attempt
-      max_backoff: 5.0            # s
+      initial_backoff: 5.0e-2     # s after the immediate first attempt; doubled per failure
+      max_backoff: 0.5            # s, short cap (safety bus)
     e2e:
       counter_signal: Counter
       checksum_signal: Checksum
       checksum_algorithm: crc8_sae_j1850   # or sum_complement
       checksum_includes_frame_id: true
-      max_counter_delta: 7
+      max_counter_delta: 2        # one lost frame tolerated (2 ms frames)
       required: true
     mapping:
       compression:

@@ -478,11 +478,12 @@ def test_bus_failure_is_reported_and_recovered_lockstep():
             clock.t += T
             bridge.set_command('compression', 0.5)
             bridge.tick()
-        # backoff 0.1 s, doubled after each failed attempt: attempts at +0.1, +0.3, +0.7 s
-        # (each attempt waits for the next tick: up to one period late per attempt)
+        # first attempt at the next tick, then 0.05 s, doubled after each failed attempt:
+        # attempts at +T, +T + 0.05, +T + 0.15 s (each attempt waits for the next tick: up to
+        # one period late per attempt)
         retries = [t - t_fail for t in attempts[1:]]
-        assert retries == [pytest.approx(0.1, abs=T + 1e-6), pytest.approx(0.3, abs=2 * T + 1e-6),
-                           pytest.approx(0.7, abs=3 * T + 1e-6)]
+        assert retries == [pytest.approx(T, abs=1e-6), pytest.approx(T + 0.05, abs=T + 1e-6),
+                           pytest.approx(T + 0.15, abs=2 * T + 1e-6)]
         assert bridge.counters['reconnect_failure'] == 2 and bridge.counters['reconnect'] == 1
         assert states[-1] is BridgeState.CONNECTED and bridge.state is BridgeState.CONNECTED
         resumed = commands(codec, drain(rig), 'compression')
@@ -641,7 +642,12 @@ def test_emulator_rejects_bad_command_frames():
                   if m.arbitration_id == codec.frame_id('RigStatus')]
         codes = [s.choices['RigErrorCode'] for s in status]
         assert codes == ['NONE', 'CMD_FRAME_REJECTED', 'NONE']
-        # a valid frame in sequence is applied again
+        # after 19 periods without a valid frame the counter may have wrapped (age check):
+        # the next frame only resynchronises, the one in sequence with it is applied again
+        tx.send(codec.encode(name, {signal: -0.3}).to_can())
+        emu.step(0.002)
+        assert emu.counters['rejected_counter_resync'] == 1
+        assert emu.commands['compression'] == pytest.approx(0.5, abs=1e-4)
         tx.send(codec.encode(name, {signal: -0.3}).to_can())
         emu.step(0.002)
         assert emu.commands['compression'] == pytest.approx(-0.3, abs=1e-4)

@@ -204,16 +204,16 @@ def test_counter_rolls_over_and_detects_repeats_and_stale_frames(codec):
     # the reference stays: the next frame of the sender is accepted
     res = rx.decode(frame(frames[20]))
     assert res.ok and res.lost == 0
-    # a forward jump within max_counter_delta is accepted and reports the lost frames
-    res = rx.decode(frame(frames[23]))
-    assert res.ok and res.lost == 2
-    # a forward jump beyond max_counter_delta (7) is out of sequence
-    res = rx.decode(frame(frames[31]))
+    # a forward jump within max_counter_delta (2) is accepted and reports the lost frame
+    res = rx.decode(frame(frames[22]))
+    assert res.ok and res.lost == 1
+    # a forward jump beyond max_counter_delta is out of sequence
+    res = rx.decode(frame(frames[25]))
     assert res.status is FrameStatus.COUNTER_STALE
     # ... and the frame after it resynchronises (a long reception gap costs one frame)
-    res = rx.decode(frame(frames[32]))
-    assert res.ok and res.counter == 0
-    assert rx.decode(frame(frames[33])).ok
+    res = rx.decode(frame(frames[26]))
+    assert res.ok and res.counter == 10
+    assert rx.decode(frame(frames[27])).ok
     rx.reset_counters()
     assert rx.decode(frame(frames[5])).ok
 
@@ -340,8 +340,8 @@ def test_parameter_file_errors_are_explicit(tmp_path):
     path = write_params(tmp_path, '    raw_log_file: frames.pcap\n')
     with pytest.raises(ParameterError, match="'.pcap'.*.asc, .blf"):
         load_bridge_params(path)
-    path = write_params(tmp_path, '    reconnect:\n      initial_backoff: 2.0\n'
-                                  '      max_backoff: 1.0\n')
+    path = write_params(tmp_path, '    reconnect:\n      initial_backoff: 0.5\n'
+                                  '      max_backoff: 0.2\n')
     with pytest.raises(ParameterError, match='max_backoff'):
         load_bridge_params(path)
     path = write_params(tmp_path, '    mapping:\n      traction:\n        position:\n'

@@ -49,6 +49,24 @@ disable them), so a stray user config could e.g. switch on ``receive_own_message
 socketcan the bitrate is a property of the link (``ip link set can0 type can bitrate
 500000``); python-can ignores the argument there.
 
+Safety behaviour (besides the command watchdog):
+
+* Sensor loss: once sensor frames have been received, a mapped sensor value older than
+  ``sensor_timeout`` puts the bridge in *sensor loss*: every command frame is neutral,
+  whatever the controller sends, and the diagnostics are ERROR. A bus failure does the same.
+  Commands are forwarded again once every sensor has been received after the loss began and
+  has stayed fresh (age <= ``sensor_timeout``) for ``sensor_recovery_window`` (default 0.2 s,
+  twice the sensor timeout, so a flickering stream cannot release the valves). Before the
+  first sensor frame after ``configure`` nothing was lost: commands are forwarded.
+* Own frames and other senders: frames on a valve command identifier are this bridge's own
+  echo (``is_rx`` False where the interface flags it; otherwise the same identifier and
+  bytes, counter and checksum included, as one of the last :data:`ECHO_MEMORY` frames sent:
+  udp_multicast loops every datagram back unflagged) or come from another node: counted as
+  ``foreign_command_frame``, logged at ERROR, and the diagnostics are ERROR for
+  :data:`FOREIGN_ALARM_HOLD` after the last one (the rig may apply such frames).
+* Reconnect: after a bus failure the first attempt is made at the next tick, then after
+  ``reconnect.initial_backoff`` (0.05 s) doubling up to ``reconnect.max_backoff`` (0.5 s).
+
 Reports (watchdog timeouts, invalid commands, bus failures, reconnects, state changes) go to
 the ``logger`` the core is given: the can_bridge node passes a ``logging.Logger`` whose handler
 forwards to the node's ROS logger, so they reach /rosout; without one, to this module's
@@ -59,6 +77,7 @@ Units: s for every time and age, Hz for rates, SI for measurements.
 
 from __future__ import annotations
 
+import collections
 from collections import Counter
 import copy
 from dataclasses import dataclass, field
@@ -85,11 +104,18 @@ RAW_LOG_SUFFIXES: tuple[str, ...] = ('.asc', '.blf', '.log', '.trc', '.csv')
 #: Names of every counter reported by :meth:`BridgeCore.diagnostics`.
 COUNTER_NAMES: tuple[str, ...] = (
     'frames_rx', 'frames_ok', 'frames_tx', 'unknown_id', 'bad_dlc', 'bad_checksum',
-    'counter_repeated', 'counter_stale', 'frames_lost', 'decode_error', 'remote_frame',
+    'counter_repeated', 'counter_stale', 'counter_resync', 'frames_lost', 'decode_error',
+    'remote_frame',
     'error_frame', 'bus_off', 'unmapped_frame', 'foreign_command_frame', 'rx_error',
     'tx_error', 'bus_error', 'bus_state_change', 'reconnect', 'reconnect_failure',
     'invalid_command', 'command_after_stop', 'clock_mismatch', 'watchdog_timeout',
-    'clipped_command', 'callback_error', 'internal_error', 'log_error')
+    'clipped_command', 'callback_error', 'internal_error', 'log_error', 'own_echo',
+    'sensor_loss')
+#: How long [s] the diagnostics stay at ERROR after the last foreign valve command frame.
+FOREIGN_ALARM_HOLD = 5.0
+#: Sent frames remembered to recognise their echo (udp_multicast loops them back): 0.25 s of
+#: both command frames at 500 Hz.
+ECHO_MEMORY = 256
 
 log = logging.getLogger(__name__)
 
@@ -100,13 +126,20 @@ log = logging.getLogger(__name__)
 
 @dataclass(frozen=True)
 class ReconnectParams:
-    """Exponential backoff between reconnect attempts after a bus failure."""
+    """Backoff between reconnect attempts after a bus failure, capped short (safety bus).
 
-    initial_backoff: float = param(0.1, 's', 'assumed', 'delay before the first reconnect '
-                                   'attempt; doubled after each failed attempt',
-                                   low=1.0e-3, high=60.0)
-    max_backoff: float = param(5.0, 's', 'assumed', 'largest delay between attempts',
-                               low=1.0e-3, high=600.0)
+    The first attempt is made at once (the next tick, one command period after the
+    failure); after it fails, ``initial_backoff``, doubled after each further failure up to
+    ``max_backoff``: 0, 0.05, 0.1, 0.2, 0.4, 0.5, 0.5 ... s with the defaults. The valves are
+    neutral meanwhile (the rig's own command timeout), and after the reconnect the bridge
+    holds neutral until the sensors are fresh again (``sensor_recovery_window``).
+    """
+
+    initial_backoff: float = param(0.05, 's', 'assumed', 'delay after the immediate first '
+                                   'reconnect attempt failed; doubled after each failed '
+                                   'attempt', low=1.0e-3, high=1.0)
+    max_backoff: float = param(0.5, 's', 'assumed (short: a safety bus)',
+                               'largest delay between attempts', low=1.0e-3, high=5.0)
 
     def validate(self, prefix: str) -> None:
         """Check max_backoff >= initial_backoff."""
@@ -132,7 +165,12 @@ class BridgeParams:
     command_timeout: float = param(0.05, 's', 'assumed', 'a valve command older than this is '
                                    'replaced by neutral (0.0)', low=1.0e-3, high=1.0)
     sensor_timeout: float = param(0.1, 's', 'assumed', 'a sensor value older than this is '
-                                  'reported stale in the diagnostics', low=1.0e-3, high=10.0)
+                                  'stale: the bridge sends neutral (sensor loss, ERROR on '
+                                  'the diagnostics)', low=1.0e-3, high=10.0)
+    sensor_recovery_window: float = param(0.2, 's', 'assumed (2 x sensor_timeout)',
+                                          'after a sensor loss, valve commands are forwarded '
+                                          'again once every sensor has been fresh this long',
+                                          low=0.0, high=10.0)
     bus_state_poll_interval: float = param(0.1, 's', 'assumed', 'period of bus.state checks '
                                            '(bus-off detection)', low=1.0e-3, high=10.0)
     send_timeout: float = param(0.01, 's', 'assumed', 'timeout of one bus.send call',
@@ -374,8 +412,18 @@ class BridgeCore:
         self._bus_error: str | None = None
         self._bus_state: can.BusState | None = None
         self._next_state_poll = -math.inf
-        self._backoff = params.reconnect.initial_backoff
+        self._backoff = 0.0
         self._next_attempt = -math.inf
+        # sensor loss: neutral until every sensor is fresh for sensor_recovery_window
+        self._sensors_seen = False
+        self._sensor_loss = False
+        self._loss_since = -math.inf
+        self._fresh_since: float | None = None
+        # own frames sent, to recognise their echo; last foreign command frame
+        self._echo_lock = threading.Lock()
+        self._own: collections.deque[tuple[int, bytes]] = collections.deque()
+        self._own_count: Counter[tuple[int, bytes]] = Counter()
+        self._foreign_last: float | None = None
         self._attempts = 0
         self.last_error = ''
         # message maps, filled by configure()
@@ -383,6 +431,7 @@ class BridgeCore:
         self._triggers: dict[str, list[str]] = {}
         self._command_refs = params.mapping.command_messages()
         self._command_names: set[str] = set()
+        self._command_ids: set[int] = set()
         self._names: dict[int, str] = {}
 
     # -- properties ---------------------------------------------------------------------------
@@ -396,6 +445,11 @@ class BridgeCore:
     def active(self) -> bool:
         """True while valve commands are forwarded."""
         return self._active
+
+    @property
+    def sensor_loss(self) -> bool:
+        """True while the bridge holds the valves neutral because the sensors were lost."""
+        return self._sensor_loss
 
     @property
     def bus(self) -> can.BusABC | None:
@@ -441,6 +495,8 @@ class BridgeCore:
             for a in AXES:
                 self._triggers.setdefault(p.mapping.axis(a).position.message, []).append(a)
             self._command_names = {r.message for r in self._command_refs.values()}
+            self._command_ids = {db.get_message_by_name(n).frame_id
+                                 for n in self._command_names}
             self._names = {m.frame_id: m.name for m in db.messages}
             self._open_writer()
             try:
@@ -451,6 +507,8 @@ class BridgeCore:
                     from exc
             self._stopping = False
             self._stop_event.clear()
+            self._sensors_seen = self._sensor_loss = False
+            self._fresh_since = self._foreign_last = None
             self._attach(bus)
             self._set_state(BridgeState.CONNECTED, f'opened {p.interface}:{p.channel}')
 
@@ -563,7 +621,10 @@ class BridgeCore:
             if self._state in (BridgeState.DISCONNECTED, BridgeState.STOPPED):
                 return
             self._supervise(now)
-            if self._state is not BridgeState.CONNECTED or not self._active:
+            if self._state is not BridgeState.CONNECTED:
+                return
+            self._supervise_sensors(now)
+            if not self._active:
                 return
             for axis in AXES:
                 if not self._send_command(axis, self._command_value(axis, now), now):
@@ -611,7 +672,7 @@ class BridgeCore:
                                  axis, age)
             return 0.0
         self._timed_out[axis] = False
-        return value
+        return 0.0 if self._sensor_loss else value
 
     def _send_command(self, axis: str, value: float, now: float) -> bool:
         ref = self._command_refs[axis]
@@ -632,6 +693,7 @@ class BridgeCore:
             ref = self._command_refs[axis]
             try:
                 msg = self.codec.encode(ref.message, {ref.signal: 0.0}).to_can()
+                self._remember(msg)
                 self._bus.send(msg, timeout=self.params.send_timeout)
             except Exception as exc:  # noqa: BLE001 - best effort on a failing bus
                 self.counters['tx_error'] += 1
@@ -643,6 +705,7 @@ class BridgeCore:
 
     def _send(self, msg: can.Message, now: float) -> bool:
         assert self._bus is not None
+        self._remember(msg)
         try:
             self._bus.send(msg, timeout=self.params.send_timeout)
         except Exception as exc:  # noqa: BLE001 - CanOperationError, CanTimeoutError, OSError
@@ -653,6 +716,82 @@ class BridgeCore:
         self._tx_rates.setdefault(msg.arbitration_id, RateMeter()).add(now)
         self._log_frame(msg, rx=False)
         return True
+
+    def _remember(self, msg: can.Message) -> None:
+        """Remember a frame about to be sent, so that its echo is not taken as foreign."""
+        key = (msg.arbitration_id, bytes(msg.data))
+        with self._echo_lock:
+            self._own.append(key)
+            self._own_count[key] += 1
+            if len(self._own) > ECHO_MEMORY:
+                old = self._own.popleft()
+                self._own_count[old] -= 1
+                if self._own_count[old] <= 0:
+                    del self._own_count[old]
+
+    def _is_own_echo(self, msg: can.Message) -> bool:
+        """Tell whether ``msg`` echoes a frame this bridge sent (flag, or same id and bytes).
+
+        ``is_rx`` is False on an own frame where the interface marks it (virtual, socketcan
+        with receive_own_messages); udp_multicast does not, so the frame is matched by
+        content: identifier and payload, which includes the rolling counter and the checksum.
+        Each frame sent absorbs one echo.
+        """
+        if not msg.is_rx:
+            return True
+        key = (msg.arbitration_id, bytes(msg.data))
+        with self._echo_lock:
+            if self._own_count.get(key, 0) <= 0:
+                return False
+            self._own_count[key] -= 1
+            if self._own_count[key] <= 0:
+                del self._own_count[key]
+            return True
+
+    # -- sensor supervision -------------------------------------------------------------------
+
+    def _sensor_stamps(self) -> list[float | None]:
+        with self._rx_lock:
+            stamps: list[float | None] = [None if self._values[a].get(q) is None
+                                          else self._values[a][q][1]
+                                          for a in AXES for q in AXIS_QUANTITIES]
+            stamps.append(None if self._pump is None else self._pump[1])
+        return stamps
+
+    def _enter_sensor_loss(self, now: float, reason: str) -> None:
+        self._fresh_since = None
+        self._loss_since = now
+        if self._sensor_loss:
+            return
+        self._sensor_loss = True
+        self.counters['sensor_loss'] += 1
+        self.log.error('sensor loss (%s): valves held neutral until every sensor is fresh '
+                       'for %g s', reason, self.params.sensor_recovery_window)
+
+    def _supervise_sensors(self, now: float) -> None:
+        """Enter sensor loss when a received sensor goes stale; leave it after the window."""
+        if not self._sensors_seen:
+            return                  # nothing received yet (start-up): nothing was lost
+        timeout = self.params.sensor_timeout
+        stamps = self._sensor_stamps()
+        if not self._sensor_loss:
+            stale = [s for s in stamps if s is not None and now - s > timeout]
+            if stale:
+                self._enter_sensor_loss(now, f'sensor frames stopped {now - min(stale):.3f} s '
+                                        f'ago > sensor_timeout {timeout:g} s')
+            return
+        fresh = all(s is not None and s >= self._loss_since and now - s <= timeout
+                    for s in stamps)
+        if not fresh:
+            self._fresh_since = None
+            return
+        if self._fresh_since is None:
+            self._fresh_since = now
+        if now - self._fresh_since >= self.params.sensor_recovery_window:
+            self._sensor_loss = False
+            self._fresh_since = None
+            self.log.info('sensors fresh for %g s: forwarding valve commands again',
+                          self.params.sensor_recovery_window)
 
     # -- bus supervision ----------------------------------------------------------------------
 
@@ -688,13 +827,14 @@ class BridgeCore:
         self.last_error = reason
         self.log.error('CAN bus failure: %s', reason)
         self._set_state(BridgeState.ERROR, reason)
+        if self._sensors_seen:
+            self._enter_sensor_loss(now, f'bus failure: {reason}')
         self._send_neutral()
         self._close_bus()
-        self._backoff = self.params.reconnect.initial_backoff
-        self._next_attempt = now + self._backoff
+        self._backoff = 0.0                  # first attempt at once (next tick)
+        self._next_attempt = now
         self._attempts = 0
-        self._set_state(BridgeState.RECONNECTING,
-                        f'next attempt in {self._backoff:g} s')
+        self._set_state(BridgeState.RECONNECTING, 'reconnecting at the next tick')
 
     def _try_reconnect(self, now: float) -> None:
         self._attempts += 1
@@ -702,7 +842,9 @@ class BridgeCore:
             bus = self._bus_factory()
         except Exception as exc:  # noqa: BLE001 - any backend error
             self.counters['reconnect_failure'] += 1
-            self._backoff = min(2.0 * self._backoff, self.params.reconnect.max_backoff)
+            r = self.params.reconnect
+            self._backoff = (r.initial_backoff if self._backoff <= 0.0
+                             else min(2.0 * self._backoff, r.max_backoff))
             self._next_attempt = now + self._backoff
             self.last_error = f'reconnect attempt {self._attempts} failed: {exc}'
             self.log.warning('%s; next in %g s', self.last_error, self._backoff)
@@ -711,7 +853,7 @@ class BridgeCore:
         self.counters['reconnect'] += 1
         self._set_state(BridgeState.CONNECTED,
                         f'reconnected after {self._attempts} attempt(s)')
-        self._backoff = self.params.reconnect.initial_backoff
+        self._backoff = 0.0
 
     def _attach(self, bus: can.BusABC) -> None:
         self._generation += 1
@@ -813,7 +955,12 @@ class BridgeCore:
             codec = self.codec
             if codec is None:
                 return
-            res = codec.decode(msg)
+            if msg.arbitration_id in self._command_ids and not msg.is_extended_id:
+                self._command_frame(msg, now)
+                return
+            # lockstep: the caller's clock; threaded: the interface's receive stamp, which a
+            # stall of this thread does not shift
+            res = codec.decode(msg, timestamp=None if self.threaded_rx else now)
             if not res.ok:
                 self.counters[res.status.value] += 1
                 if res.status is not FrameStatus.UNKNOWN_ID:
@@ -833,8 +980,6 @@ class BridgeCore:
                                                    str(int(res.signals[st.error_code_signal]))),
                                    now)
                 self._rig = status
-            elif name in self._command_names:
-                self.counters['foreign_command_frame'] += 1
             else:
                 self.counters['unmapped_frame'] += 1
         for axis, m in emit:
@@ -842,8 +987,20 @@ class BridgeCore:
         if status is not None:
             self._call(self.on_status, status)
 
+    def _command_frame(self, msg: can.Message, now: float) -> None:
+        """Handle a frame on a valve command id: our own echo, or another sender (ERROR)."""
+        if self._is_own_echo(msg):
+            self.counters['own_echo'] += 1
+            return
+        self.counters['foreign_command_frame'] += 1
+        last, self._foreign_last = self._foreign_last, now
+        if last is None or now - last > FOREIGN_ALARM_HOLD:
+            self.log.error('another node sends valve command frames (id 0x%X, %s): the rig '
+                           'may apply them', msg.arbitration_id, bytes(msg.data).hex())
+
     def _update_sensors(self, name: str, res: DecodedFrame,
                         now: float) -> list[tuple[str, AxisMeasurement]]:
+        self._sensors_seen = True
         for signal, axis, quantity in self._sensor_map[name]:
             value = (res.signals[signal], now)
             if axis is None:
@@ -956,6 +1113,11 @@ class BridgeCore:
         if self._state in (BridgeState.ERROR, BridgeState.RECONNECTING,
                            BridgeState.DISCONNECTED):
             error.append(f'bus {self._state.value}')
+        values['sensor_loss'] = self._sensor_loss
+        if self._sensor_loss:
+            error.append('sensor loss: valves held neutral')
+            values['sensor_fresh_for'] = (0.0 if self._fresh_since is None
+                                          else now - self._fresh_since)
         if self._state is BridgeState.RECONNECTING:
             values['reconnect_backoff'] = self._backoff
             values['reconnect_attempts'] = self._attempts
@@ -995,8 +1157,10 @@ class BridgeCore:
                 warn.append(f'rig {rig.state}')
         for key in sorted(self.counters):
             values[f'count.{key}'] = int(self.counters[key])
-        if self.counters['foreign_command_frame']:
-            warn.append('another node sends valve commands')
+        foreign = self._foreign_last
+        if foreign is not None and now - foreign <= FOREIGN_ALARM_HOLD:
+            error.append('another node sends valve commands')
+        values['age.foreign_command'] = math.inf if foreign is None else now - foreign
         if error:
             level, message = 'ERROR', '; '.join(error + warn)
         elif warn:

@@ -24,11 +24,22 @@ E2E protection (documented in the DBC network comment too):
 
 * Counter: an unsigned rolling counter signal (4 bits on the bench bus, 0..15) that the
   sender increments by one per frame of that identifier, wrapping to 0. The receiver accepts
-  a frame whose counter moved forward by 1..``max_counter_delta`` (a jump of n > 1 means n - 1
-  frames were lost); a repeated counter (delta 0) or a larger move (stale, replayed or out of
-  sequence frame) is dropped. The reference stays, so one stray frame costs no good frame; a
-  frame that follows the dropped one in sequence resynchronises (after a long gap in
-  reception the second frame is accepted again).
+  a frame whose counter moved forward by 1..``max_counter_delta`` (default 2: one lost frame
+  tolerated; a jump of n > 1 means n - 1 frames were lost); a repeated counter (delta 0) or a
+  larger move (stale, replayed or out of sequence frame) is dropped. The reference stays, so
+  one stray frame costs no good frame; a frame that follows the dropped one in sequence
+  resynchronises. ``max_counter_delta`` must stay below half the counter range.
+* Age check (frame period from the DBC ``GenMsgCycleTime``): a counter of m values cannot
+  tell a fresh frame from one m frames older, so a frame that arrives more than
+  ``(m - max_counter_delta)`` cycle periods after the last accepted frame of its identifier
+  (28 ms for the 4-bit counter, window 2 and the 2 ms frames of the bench bus) is not
+  trusted on its counter: it is dropped (``COUNTER_RESYNC``) and becomes the candidate
+  reference; the next frame in sequence with it (+1, within the same age limit) is accepted.
+  This rejects a stale frame whose counter wrapped into the acceptance window after a gap.
+  Times are the frames' receive timestamps (``timestamp`` argument of :meth:`FrameCodec.decode`,
+  else ``can.Message.timestamp``); without a cycle time or a timestamp there is no age
+  check. The first frame after start or :meth:`FrameCodec.reset_counters` has no reference
+  and is accepted.
 * Checksum: an 8-bit unsigned signal that must occupy one whole payload byte. With the
   default ``crc8_sae_j1850`` it is CRC-8/SAE-J1850 (polynomial 0x1D, init 0xFF, no
   reflection, final XOR 0xFF; check value of b'123456789' is 0x4B); ``sum_complement`` is
@@ -291,9 +302,9 @@ class E2EParams:
                                     choices=CHECKSUM_ALGORITHMS)
     checksum_includes_frame_id: bool = param(True, '-', 'DBC comment',
                                              'prefix the checksum data with the id (2 bytes LE)')
-    max_counter_delta: int = param(7, '-', 'assumed',
-                                   'largest accepted forward counter step (lost frames + 1)',
-                                   low=1, high=127)
+    max_counter_delta: int = param(2, '-', 'assumed (2 ms frames: one lost frame)',
+                                   'largest accepted forward counter step (lost frames + 1); '
+                                   'below half the counter range', low=1, high=127)
     required: bool = param(True, '-', 'assumed',
                            'every mapped message must carry the counter and checksum signals')
 
@@ -311,6 +322,7 @@ class FrameStatus(enum.Enum):
     BAD_CHECKSUM = 'bad_checksum'
     COUNTER_REPEATED = 'counter_repeated'
     COUNTER_STALE = 'counter_stale'
+    COUNTER_RESYNC = 'counter_resync'
     DECODE_ERROR = 'decode_error'
     ERROR_FRAME = 'error_frame'
     REMOTE_FRAME = 'remote_frame'
@@ -378,6 +390,7 @@ class _E2ELayout:
     modulus: int
     checksum: Signal | None
     checksum_byte: int | None
+    period: float | None = None     # s, GenMsgCycleTime; None: no age check
 
 
 # --------------------------------------------------------------------------------------------
@@ -445,7 +458,8 @@ class FrameCodec:
         self._layouts: dict[str, _E2ELayout] = {}
         self._tx_counter: dict[str, int] = {}
         self._rx_counter: dict[str, int] = {}
-        self._rx_pending: dict[str, int] = {}
+        self._rx_time: dict[str, float | None] = {}
+        self._rx_pending: dict[str, tuple[int, float | None]] = {}
         self._ranges: dict[tuple[str, str], tuple[float, float]] = {}
 
     @classmethod
@@ -513,9 +527,14 @@ class FrameCodec:
             modulus = 1 << counter.length
             if counter.maximum is not None and counter.maximum + 1 < modulus:
                 modulus = int(counter.maximum) + 1
-            if modulus < 2:
-                raise ParameterError(f'counter signal {name}.{counter.name} needs at least 2 '
+            if modulus < 4:
+                raise ParameterError(f'counter signal {name}.{counter.name} needs at least 4 '
                                      f'values')
+            if self.e2e.max_counter_delta > modulus // 2 - 1:
+                raise ParameterError(
+                    f'parameter e2e.max_counter_delta = {self.e2e.max_counter_delta!r} is too '
+                    f'large for the {modulus}-value counter of {name}: at most '
+                    f'{modulus // 2 - 1} (below half the counter range)')
         checksum_byte = None
         if checksum is not None:
             if checksum.length != 8:
@@ -530,7 +549,8 @@ class FrameCodec:
                 raise ParameterError(f'checksum signal {name}.{checksum.name} must occupy one '
                                      f'whole payload byte')
             checksum_byte = diff[0]
-        layout = _E2ELayout(counter, modulus, checksum, checksum_byte)
+        period = dbc.cycle_time / 1000.0 if dbc.cycle_time else None
+        layout = _E2ELayout(counter, modulus, checksum, checksum_byte, period)
         self._layouts[name] = layout
         return layout
 
@@ -623,16 +643,30 @@ class FrameCodec:
 
     # -- decode -------------------------------------------------------------------------------
 
-    def decode(self, msg: can.Message, check_counter: bool = True) -> DecodedFrame:
+    def max_gap(self, name: str) -> float | None:
+        """Longest gap [s] after which a counter of ``name`` is still trusted (None: no check).
+
+        ``(counter values - max_counter_delta)`` cycle periods: beyond it a stale frame's
+        counter can have wrapped into the acceptance window.
+        """
+        layout = self.layout(name)
+        if layout.counter is None or layout.period is None:
+            return None
+        return (layout.modulus - self.e2e.max_counter_delta) * layout.period
+
+    def decode(self, msg: can.Message, check_counter: bool = True,
+               timestamp: float | None = None) -> DecodedFrame:
         """Decode and check one received frame; never raises for bad frames.
 
         Checks, in order: error/remote frame, known id, DLC equal to the DBC length,
-        cantools decode, checksum, counter (only when ``check_counter``; updates the
+        cantools decode, checksum, counter and age (only when ``check_counter``; updates the
         counter reference of that message).
 
         Args:
             msg: Received python-can message.
             check_counter: Verify and track the rolling counter.
+            timestamp: Receive time [s] for the age check; None: ``msg.timestamp`` (no age
+                check if that is 0).
 
         Returns:
             A :class:`DecodedFrame` whose ``status`` says whether it may be used.
@@ -670,24 +704,11 @@ class FrameCodec:
                                     detail=f'checksum 0x{got:02X}, expected 0x{expected:02X}')
         lost = 0
         if counter is not None and check_counter:
-            last = self._rx_counter.get(name)
-            if last is not None:
-                delta = (counter - last) % layout.modulus
-                if delta == 0:
-                    return DecodedFrame(FrameStatus.COUNTER_REPEATED, fid, name,
-                                        counter=counter, detail=f'counter {counter} repeated')
-                if delta <= min(self.e2e.max_counter_delta, layout.modulus - 1):
-                    lost = delta - 1
-                else:
-                    pending = self._rx_pending.get(name)
-                    if pending is None or (counter - pending) % layout.modulus != 1:
-                        self._rx_pending[name] = counter
-                        return DecodedFrame(FrameStatus.COUNTER_STALE, fid, name,
-                                            counter=counter,
-                                            detail=f'counter {counter} after {last} (stale or '
-                                                   f'out of sequence)')
-            self._rx_counter[name] = counter
-            self._rx_pending.pop(name, None)
+            t = timestamp if timestamp is not None else (msg.timestamp or None)
+            res = self._check_counter(name, fid, counter, t, layout)
+            if isinstance(res, DecodedFrame):
+                return res
+            lost = res
         signals: dict[str, float] = {}
         choices: dict[str, str] = {}
         for sig in dbc.signals:
@@ -698,7 +719,49 @@ class FrameCodec:
                 choices[sig.name] = str(choice) if choice is not None else str(int(value))
         return DecodedFrame(FrameStatus.OK, fid, name, signals, choices, counter, lost)
 
+    def _check_counter(self, name: str, fid: int, counter: int, t: float | None,
+                       layout: _E2ELayout) -> int | DecodedFrame:
+        """Counter and age check; returns the lost frames, or the DecodedFrame of a drop."""
+        modulus = layout.modulus
+        window = min(self.e2e.max_counter_delta, modulus - 1)
+        limit = self.max_gap(name)
+
+        def too_old(since: float | None) -> bool:
+            return limit is not None and t is not None and since is not None \
+                and t - since > limit
+
+        last = self._rx_counter.get(name)     # None: no reference yet, accepted
+        expired = last is not None and too_old(self._rx_time.get(name))
+        lost = 0
+        if last is not None and not expired:
+            delta = (counter - last) % modulus
+            if delta == 0:
+                return DecodedFrame(FrameStatus.COUNTER_REPEATED, fid, name, counter=counter,
+                                    detail=f'counter {counter} repeated')
+            if delta <= window:
+                lost = delta - 1
+                last = None                   # accepted in sequence
+        if last is not None:                  # stale, out of sequence, or reference too old
+            pending = self._rx_pending.get(name)
+            if (pending is None or (counter - pending[0]) % modulus != 1
+                    or too_old(pending[1])):
+                self._rx_pending[name] = (counter, t)
+                if expired:
+                    return DecodedFrame(FrameStatus.COUNTER_RESYNC, fid, name,
+                                        counter=counter,
+                                        detail=f'counter {counter}: last accepted frame too '
+                                               f'old ({t - self._rx_time[name]:.4f} s > '
+                                               f'{limit:g} s), resynchronising')
+                return DecodedFrame(FrameStatus.COUNTER_STALE, fid, name, counter=counter,
+                                    detail=f'counter {counter} after {last} (stale or out '
+                                           f'of sequence)')
+        self._rx_counter[name] = counter
+        self._rx_time[name] = t
+        self._rx_pending.pop(name, None)
+        return lost
+
     def reset_counters(self) -> None:
         """Forget the receive counter references (after a reconnect); keep transmit ones."""
         self._rx_counter.clear()
+        self._rx_time.clear()
         self._rx_pending.clear()

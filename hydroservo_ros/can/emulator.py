@@ -283,7 +283,7 @@ class RigEmulator:
         if target is None or msg.is_extended_id:
             self.counters['ignored'] += 1
             return
-        res = self.codec.decode(msg)
+        res = self.codec.decode(msg, timestamp=self.plant.time)   # age check: plant time
         if not res.ok:
             self.counters['rejected'] += 1
             self.counters[f'rejected_{res.status.value}'] += 1
