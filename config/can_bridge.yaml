@@ -26,6 +26,7 @@ can_bridge:
       checksum_includes_frame_id: true
       max_counter_delta: 2        # one lost frame tolerated (2 ms frames)
       required: true
+      age_check: true             # resync after a gap of 14 cycle periods (28 ms)
     mapping:
       compression:
         command:

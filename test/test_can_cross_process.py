@@ -22,8 +22,9 @@ where ``ip netns add`` fails (needs root) or python-can's multicast extra (msgpa
 missing. Every wait is bounded.
 
 udp_multicast loops every datagram back to its sender too (python-can cannot switch
-``receive_own_messages`` off for it): the rig counts its own sensor frames as ``ignored`` and
-the bridge its own command frames as ``foreign_command_frame``, so those two are not checked.
+``receive_own_messages`` off for it): the rig counts its own sensor frames as ``ignored``; the
+bridge recognises its own command frames by content (``own_echo``), so none may count as
+``foreign_command_frame``.
 
 The rig process starts with SIGINT ignored, as a background job of a non-interactive shell
 does; it must still stop on SIGINT (its own handler) with its summary and exit code 0.
@@ -138,8 +139,9 @@ def test_rig_emulator_and_bridge_in_two_processes_over_udp_multicast(netns):
     assert result['last'][0] > result['first'][0] + 1e-3    # the valve moved the rig's plant
     counts = result['counts']
     for key in ('count.bad_checksum', 'count.counter_stale', 'count.decode_error',
-                'count.tx_error'):
+                'count.tx_error', 'count.foreign_command_frame'):
         assert counts[key] == 0, (key, counts)
+    assert counts['count.own_echo'] > 400, counts        # the echoes udp_multicast loops back
     assert rig.returncode == 0, rig_err
     assert 'rig-emulator stopped by SIGINT' in rig_out, rig_out
     rig_counts = dict(item.split('=') for item in
@@ -148,10 +150,13 @@ def test_rig_emulator_and_bridge_in_two_processes_over_udp_multicast(netns):
     # A stall of the rig process (first plant step, scheduling on two cores) can overflow its
     # socket buffer: after the lost datagrams the next command frame's counter has jumped by
     # more than e2e.max_counter_delta (stale) or by a multiple of 16 (repeated), and the rig
-    # rejects that one frame (E2E doing its job). No other rejection is allowed.
+    # rejects that one frame (E2E doing its job). A stall of the bridge process longer than
+    # 14 command periods (28 ms) makes the rig distrust the next counter (age check): one
+    # frame dropped to resynchronise. No other rejection is allowed.
     rejected = {k: int(v) for k, v in rig_counts.items() if k.startswith('rejected')}
     counter = (rejected.get('rejected_counter_stale', 0)
-               + rejected.get('rejected_counter_repeated', 0))
+               + rejected.get('rejected_counter_repeated', 0)
+               + rejected.get('rejected_counter_resync', 0))
     assert rejected.get('rejected', 0) == counter <= 10, rig_counts
 
 
@@ -208,9 +213,11 @@ def test_can_bridge_node_with_the_rig_stops_on_signal_with_neutral_frames(netns,
     env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get('PYTHONPATH', ''))
     doc = yaml.safe_load((ROOT / 'config' / 'can_bridge.yaml').read_text())
     raw = tmp_path / 'frames.asc'
-    # long command timeout: the last neutral frame can only come from the shutdown path
+    # long command and sensor timeouts: the last neutral frame can only come from the
+    # shutdown path (not from the watchdog, nor from a sensor loss when the rig stalls)
     doc['can_bridge']['ros__parameters'].update(
-        interface='udp_multicast', channel=GROUP, command_timeout=1.0, raw_log_file=str(raw),
+        interface='udp_multicast', channel=GROUP, command_timeout=1.0, sensor_timeout=1.0,
+        raw_log_file=str(raw),
         dbc_file=str(ROOT / 'config' / 'bench.dbc'))
     params = tmp_path / 'can_bridge.yaml'
     params.write_text(yaml.safe_dump({'can_bridge': doc['can_bridge']}))

@@ -481,7 +481,9 @@ def sensor_inputs(ros):
 def test_emulator_frames_become_sensor_topics_with_values_and_units(ros, tmp_path):
     """Stepped rig, one sensor period at a time: every sample, its values and its stamp."""
     ch = channel('sensors')
-    path = bridge_file(tmp_path, ch)
+    # the rig is stepped slower than real time (one ROS round trip per 2 ms step): no age
+    # check on the frames' wall-clock gaps, no sensor loss on their wall-clock ages
+    path = bridge_file(tmp_path, ch, sensor_timeout=5.0, **{'e2e.age_check': False})
     node, lc = start(ros, path, threaded_rx=False)     # frames received in the tick
     plant = RecordingPlant()
     emu = RigEmulator.from_params(plant, load_bridge_params(path), EmulatorParams(),

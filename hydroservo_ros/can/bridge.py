@@ -422,7 +422,6 @@ class BridgeCore:
         # own frames sent, to recognise their echo; last foreign command frame
         self._echo_lock = threading.Lock()
         self._own: collections.deque[tuple[int, bytes]] = collections.deque()
-        self._own_count: Counter[tuple[int, bytes]] = Counter()
         self._foreign_last: float | None = None
         self._attempts = 0
         self.last_error = ''
@@ -722,12 +721,8 @@ class BridgeCore:
         key = (msg.arbitration_id, bytes(msg.data))
         with self._echo_lock:
             self._own.append(key)
-            self._own_count[key] += 1
             if len(self._own) > ECHO_MEMORY:
-                old = self._own.popleft()
-                self._own_count[old] -= 1
-                if self._own_count[old] <= 0:
-                    del self._own_count[old]
+                self._own.popleft()          # its echo never came (lost datagram)
 
     def _is_own_echo(self, msg: can.Message) -> bool:
         """Tell whether ``msg`` echoes a frame this bridge sent (flag, or same id and bytes).
@@ -735,17 +730,18 @@ class BridgeCore:
         ``is_rx`` is False on an own frame where the interface marks it (virtual, socketcan
         with receive_own_messages); udp_multicast does not, so the frame is matched by
         content: identifier and payload, which includes the rolling counter and the checksum.
-        Each frame sent absorbs one echo.
+        Each frame sent absorbs one echo, the oldest one first (echoes come back in order;
+        the same bytes recur every counter cycle).
         """
         if not msg.is_rx:
             return True
         key = (msg.arbitration_id, bytes(msg.data))
         with self._echo_lock:
-            if self._own_count.get(key, 0) <= 0:
+            try:
+                index = self._own.index(key)
+            except ValueError:
                 return False
-            self._own_count[key] -= 1
-            if self._own_count[key] <= 0:
-                del self._own_count[key]
+            del self._own[index]
             return True
 
     # -- sensor supervision -------------------------------------------------------------------

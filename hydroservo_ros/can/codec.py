@@ -36,10 +36,14 @@ E2E protection (documented in the DBC network comment too):
   trusted on its counter: it is dropped (``COUNTER_RESYNC``) and becomes the candidate
   reference; the next frame in sequence with it (+1, within the same age limit) is accepted.
   This rejects a stale frame whose counter wrapped into the acceptance window after a gap.
-  Times are the frames' receive timestamps (``timestamp`` argument of :meth:`FrameCodec.decode`,
-  else ``can.Message.timestamp``); without a cycle time or a timestamp there is no age
-  check. The first frame after start or :meth:`FrameCodec.reset_counters` has no reference
-  and is accepted.
+  Times are the frames' receive timestamps (``timestamp`` argument of
+  :meth:`FrameCodec.decode`, else ``can.Message.timestamp``); without a cycle time or a
+  timestamp there is no age check, nor with ``e2e.age_check`` off. The first frame after
+  start or :meth:`FrameCodec.reset_counters` has no reference and is accepted.
+* Residual risk: a frame delayed by 14 or 15 periods *while the stream goes on* aliases a
+  fresh counter (+2 or +1) and cannot be told apart by a 4-bit counter; CAN itself does not
+  store and forward frames, so this needs a gateway or a replay. Closing it needs a wider
+  counter, which the full 8-byte sensor frames of the bench bus have no room for.
 * Checksum: an 8-bit unsigned signal that must occupy one whole payload byte. With the
   default ``crc8_sae_j1850`` it is CRC-8/SAE-J1850 (polynomial 0x1D, init 0xFF, no
   reflection, final XOR 0xFF; check value of b'123456789' is 0x4B); ``sum_complement`` is
@@ -307,6 +311,9 @@ class E2EParams:
                                    'below half the counter range', low=1, high=127)
     required: bool = param(True, '-', 'assumed',
                            'every mapped message must carry the counter and checksum signals')
+    age_check: bool = param(True, '-', 'assumed', 'distrust the counter after a gap of '
+                            '(counter values - max_counter_delta) cycle periods; off only for '
+                            'a rig stepped slower than real time (tests)')
 
 
 # --------------------------------------------------------------------------------------------
@@ -650,7 +657,7 @@ class FrameCodec:
         counter can have wrapped into the acceptance window.
         """
         layout = self.layout(name)
-        if layout.counter is None or layout.period is None:
+        if layout.counter is None or layout.period is None or not self.e2e.age_check:
             return None
         return (layout.modulus - self.e2e.max_counter_delta) * layout.period
 
