@@ -647,7 +647,9 @@ def test_malformed_frames_are_counted_on_diagnostics_and_never_published(ros, tm
 def test_threaded_receive_hands_samples_to_the_executor(ros, tmp_path):
     """The default Notifier thread decodes; only the tick timer (executor) publishes."""
     ch = channel('thread')
-    path = bridge_file(tmp_path, ch)
+    # the rig is stepped by hand, its first step compiles the plant (a sender stall of more
+    # than 14 periods): no age check, which would drop the frame after the stall
+    path = bridge_file(tmp_path, ch, **{'e2e.age_check': False})
     node, lc = start(ros, path, threaded_rx=True)
     plant = RecordingPlant()
     emu = RigEmulator.from_params(plant, load_bridge_params(path), EmulatorParams(),
