@@ -487,7 +487,9 @@ def sensor_inputs(ros):
 def test_emulator_frames_become_sensor_topics_with_values_and_units(ros, tmp_path):
     """Stepped rig, one sensor period at a time: every sample, its values and its stamp."""
     ch = channel('sensors')
-    path = bridge_file(tmp_path, ch)
+    # the rig is stepped slower than real time (one ROS round trip per 2 ms step): no age
+    # check on the frames' wall-clock gaps, no sensor loss on their wall-clock ages
+    path = bridge_file(tmp_path, ch, sensor_timeout=5.0, **{'e2e.age_check': False})
     node, lc = start(ros, path, threaded_rx=False)     # frames received in the tick
     plant = RecordingPlant()
     emu = RigEmulator.from_params(plant, load_bridge_params(path), EmulatorParams(),
@@ -651,7 +653,9 @@ def test_malformed_frames_are_counted_on_diagnostics_and_never_published(ros, tm
 def test_threaded_receive_hands_samples_to_the_executor(ros, tmp_path):
     """The default Notifier thread decodes; only the tick timer (executor) publishes."""
     ch = channel('thread')
-    path = bridge_file(tmp_path, ch)
+    # the rig is stepped by hand, its first step compiles the plant (a sender stall of more
+    # than 14 periods): no age check, which would drop the frame after the stall
+    path = bridge_file(tmp_path, ch, **{'e2e.age_check': False})
     node, lc = start(ros, path, threaded_rx=True)
     plant = RecordingPlant()
     emu = RigEmulator.from_params(plant, load_bridge_params(path), EmulatorParams(),
