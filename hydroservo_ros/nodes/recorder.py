@@ -39,8 +39,8 @@ Keeping every sample
     table's, best effort on the sensors to match their publishers) instead of the table's 5
     or 10: a scheduling gap of the recorder shorter than that loses nothing. The node spins
     with rclpy's EventsExecutor by default (parameter ``executor``; in C++: a fraction of the
-    SingleThreadedExecutor's
-    cost per message) and the callback does nothing but hand the serialized bytes to the
+    SingleThreadedExecutor's cost per message) and the callback does nothing but hand the
+    serialized bytes to the
     writer, stamped with the system clock (``time.time_ns``, as ``ros2 bag record`` without
     ``--use-sim-time``; the node clock when ``use_sim_time`` is set at start-up). Measured with
     tools/recorder_loss.py: in the closed loop the recorder now keeps every position sample a
