@@ -84,7 +84,7 @@ def node_classes(node: str) -> tuple[type, ...]:
         'smc_controller': (options.ControllerNodeOptions, SmcParams),
         'recorder': (options.RecorderParams,),
         'can_bridge': (BridgeParams,),
-    }[node]
+    }[node] + (options.SpinOptions,)        # every node: ParameterGroups adds `executor`
 
 
 def ros2(*args: str, timeout: float = CLI_TIMEOUT) -> subprocess.CompletedProcess:

@@ -509,8 +509,6 @@ class _StopFlag:
     def __init__(self) -> None:
         self.event = threading.Event()
         self.signum: int | None = None
-        #: Set while the final messages go out: further signals must not interrupt them.
-        self.stopping = False
         self._previous: dict[int, Any] = {}
 
     def install(self) -> None:
@@ -528,8 +526,10 @@ class _StopFlag:
         self._previous.clear()
 
     def _handle(self, signum: int, frame: Any) -> None:
-        if self.event.is_set() and not self.stopping:  # a second signal: stop spinning now
-            raise KeyboardInterrupt
+        # Never raise here: the handler runs between two bytecodes of whatever Python code is
+        # running, under the EventsExecutor inside a callback, which would turn a second
+        # Ctrl-C into a FATAL callback exception with a traceback. The loop sees the flag
+        # within STOP_POLL_PERIOD.
         self.signum = signum
         self.event.set()
 
@@ -632,7 +632,6 @@ def run(factory: Callable[[], BenchNode], name: str, args: list[str] | None = No
         get_logger(name).fatal(f'invalid parameters: {exc}')
         code = 1
     finally:
-        stop.stopping = True
         if node is not None:
             try:
                 final_work(node)

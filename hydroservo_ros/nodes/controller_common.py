@@ -352,7 +352,11 @@ class ControllerNode(BenchNode):
         values.update({k: str(v) for k, v in self._counts.items()})
         self._diagnostics.publish([messages.DiagnosticStatusData(
             level=level, name=f'{self.get_name()}: {self.axis}', message=message,
-            hardware_id=self.axis, values=values)])
+            hardware_id=self.axis, values=values)] + self.extra_statuses())
+
+    def extra_statuses(self) -> list[messages.DiagnosticStatusData]:
+        """Further /diagnostics statuses of the law, published with the node's (none here)."""
+        return []
 
     def on_shutdown(self) -> None:
         """Publish the neutral valve command (before the context is shut down).

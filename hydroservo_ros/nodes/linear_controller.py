@@ -21,7 +21,7 @@ Everything but the law lives in :mod:`hydroservo_ros.nodes.controller_common` (t
 QoS, stale and NaN handling, fault reset, parameters, diagnostics, shutdown). With
 ``deadzone: adaptive`` the node adds a second /diagnostics status,
 ``linear_controller: <axis> dead zone``, with the estimates in use (so the recorder's bags hold
-them too), at the node's ``diagnostics_period``.
+them too), in the same /diagnostics message as the node's own status.
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ from typing import Any
 
 from hydroservo_ros import messages
 from hydroservo_ros.control.linear import LinearController, LinearParams, NODE_NAME
-from hydroservo_ros.nodes.common import DiagnosticsPublisher, run
+from hydroservo_ros.nodes.common import run
 from hydroservo_ros.nodes.controller_common import ControllerNode, POSITION
 
 
@@ -40,20 +40,14 @@ class LinearControllerNode(ControllerNode):
     NODE_NAME = NODE_NAME
     LAW_PARAMS = LinearParams
 
-    def __init__(self, **kwargs: Any) -> None:
-        super().__init__(**kwargs)
-        # The dead-zone estimates as their own status (controller_common stays untouched).
-        self._deadzone_diagnostics = DiagnosticsPublisher(self)
-        period = self.param_groups.objects[0].diagnostics_period
-        self._deadzone_timer = self.create_timer(period, self._publish_deadzone)
-
-    def _publish_deadzone(self) -> None:
+    def extra_statuses(self) -> list[messages.DiagnosticStatusData]:
+        """With ``deadzone: adaptive``, the dead-zone estimates in use as a second status."""
         values = self.controller.diagnostic_values()
         if values.get('deadzone_mode') != 'adaptive':
-            return
-        self._deadzone_diagnostics.publish([messages.DiagnosticStatusData(
+            return []
+        return [messages.DiagnosticStatusData(
             level=messages.OK, name=f'{self.get_name()}: {self.axis} dead zone',
-            message='adaptive dead-zone estimates', hardware_id=self.axis, values=values)])
+            message='adaptive dead-zone estimates', hardware_id=self.axis, values=values)]
 
     def make_controller(self, law: LinearParams, control_period: float) -> LinearController:
         """Build the core P-PI controller (adapted dead-zone estimates survive its resets)."""
