@@ -147,3 +147,40 @@ def ros_package(tmp_path_factory: pytest.TempPathFactory) -> str:
     os.environ['AMENT_PREFIX_PATH'] = os.pathsep.join(
         p for p in (str(prefix), os.environ.get('AMENT_PREFIX_PATH', '')) if p)
     return str(prefix)
+
+
+# --- a private network namespace (CAN over udp_multicast across processes) -------------------
+# ../shared/can-testing-notes.md: multicast only inside a namespace the test makes itself, so no
+# datagram can leave the machine. Needs root; skips cleanly where `ip netns add` fails.
+
+def _ip(*cmd: str) -> Any:
+    import subprocess
+    return subprocess.run(list(cmd), capture_output=True, text=True, timeout=10.0)
+
+
+@pytest.fixture
+def netns() -> Iterator[str]:
+    """Yield the name of a new network namespace with multicast on loopback; deleted after."""
+    import subprocess
+    import uuid
+    pytest.importorskip('msgpack', reason='python-can[multicast] (msgpack) is not installed')
+    if shutil.which('ip') is None:
+        pytest.skip('iproute2 (ip) is not installed')
+    name = f'hs-test-{uuid.uuid4().hex[:8]}'
+    try:
+        added = _ip('ip', 'netns', 'add', name)
+    except (OSError, subprocess.TimeoutExpired) as exc:
+        pytest.skip(f'ip netns add failed: {exc}')
+    if added.returncode != 0:
+        pytest.skip(f'ip netns add failed (needs root): {added.stderr.strip()}')
+    try:
+        for cmd in (('ip', 'link', 'set', 'lo', 'up'),
+                    ('ip', 'link', 'set', 'lo', 'multicast', 'on'),
+                    ('ip', 'route', 'add', '224.0.0.0/4', 'dev', 'lo')):
+            res = _ip('ip', 'netns', 'exec', name, *cmd)
+            if res.returncode != 0:
+                pytest.skip(f'cannot set up namespace {name}: {" ".join(cmd)}: '
+                            f'{res.stderr.strip()}')
+        yield name
+    finally:
+        _ip('ip', 'netns', 'del', name)

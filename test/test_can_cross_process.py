@@ -33,11 +33,9 @@ does; it must still stop on SIGINT (its own handler) with its summary and exit c
 import json
 import os
 from pathlib import Path
-import shutil
 import signal
 import subprocess
 import sys
-import uuid
 
 import pytest
 
@@ -74,36 +72,6 @@ finally:
     bridge.stop()
 print(json.dumps(out), flush=True)
 """
-
-
-def _run(*cmd, timeout=10.0):
-    return subprocess.run(list(cmd), capture_output=True, text=True, timeout=timeout)
-
-
-@pytest.fixture
-def netns():
-    """Create a private network namespace with multicast on loopback; delete it afterwards."""
-    pytest.importorskip('msgpack', reason='python-can[multicast] (msgpack) is not installed')
-    if shutil.which('ip') is None:
-        pytest.skip('iproute2 (ip) is not installed')
-    name = f'hs-can-{uuid.uuid4().hex[:8]}'
-    try:
-        added = _run('ip', 'netns', 'add', name)
-    except (OSError, subprocess.TimeoutExpired) as exc:
-        pytest.skip(f'ip netns add failed: {exc}')
-    if added.returncode != 0:
-        pytest.skip(f'ip netns add failed (needs root): {added.stderr.strip()}')
-    try:
-        for cmd in (('ip', 'link', 'set', 'lo', 'up'),
-                    ('ip', 'link', 'set', 'lo', 'multicast', 'on'),
-                    ('ip', 'route', 'add', '224.0.0.0/4', 'dev', 'lo')):
-            res = _run('ip', 'netns', 'exec', name, *cmd)
-            if res.returncode != 0:
-                pytest.skip(f'cannot set up namespace {name}: {" ".join(cmd)}: '
-                            f'{res.stderr.strip()}')
-        yield name
-    finally:
-        _run('ip', 'netns', 'del', name)
 
 
 def _background_job():

@@ -42,11 +42,8 @@ exit with a KeyboardInterrupt traceback and exit code -2.
 """
 
 from pathlib import Path
-import shutil
-import subprocess
 import sys
 import time
-import uuid
 
 import pytest
 
@@ -65,36 +62,6 @@ SINE = 5.0                  # s of the sine compared
 START_DELAY = 1.0           # s, profile.start_delay of config/reference.yaml
 MAX_RATIO = (1 / 2, 7.0)
 RMS_RATIO = (1 / 2, 5.0)
-
-
-def _run(*cmd, timeout=10.0):
-    return subprocess.run(list(cmd), capture_output=True, text=True, timeout=timeout)
-
-
-@pytest.fixture
-def netns():
-    """Create a private network namespace with multicast on loopback; delete it afterwards."""
-    pytest.importorskip('msgpack', reason='python-can[multicast] (msgpack) is not installed')
-    if shutil.which('ip') is None:
-        pytest.skip('iproute2 (ip) is not installed')
-    name = f'hs-launch-{uuid.uuid4().hex[:8]}'
-    try:
-        added = _run('ip', 'netns', 'add', name)
-    except (OSError, subprocess.TimeoutExpired) as exc:
-        pytest.skip(f'ip netns add failed: {exc}')
-    if added.returncode != 0:
-        pytest.skip(f'ip netns add failed (needs root): {added.stderr.strip()}')
-    try:
-        for cmd in (('ip', 'link', 'set', 'lo', 'up'),
-                    ('ip', 'link', 'set', 'lo', 'multicast', 'on'),
-                    ('ip', 'route', 'add', '224.0.0.0/4', 'dev', 'lo')):
-            res = _run('ip', 'netns', 'exec', name, *cmd)
-            if res.returncode != 0:
-                pytest.skip(f'cannot set up namespace {name}: {" ".join(cmd)}: '
-                            f'{res.stderr.strip()}')
-        yield name
-    finally:
-        _run('ip', 'netns', 'del', name)
 
 
 def _bridge_config(config: Path) -> Path:
