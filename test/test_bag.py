@@ -24,7 +24,7 @@ import shutil
 import hydroservo_ros
 from hydroservo_ros import messages, topics
 from hydroservo_ros.experiment import bag as bagmod
-from hydroservo_ros.experiment.bag import BagError, read_bag, write_bag
+from hydroservo_ros.experiment.bag import BagError, lost_in_transport, read_bag, write_bag
 from hydroservo_ros.experiment.outputs import (add_report_arguments, report, run_report,
                                                write_outputs)
 from hydroservo_ros.experiment.record import AxisRecord, RunRecord
@@ -263,6 +263,7 @@ def test_round_trip(tmp_path, storage):
     path = write_bag(rec, tmp_path / 'run', storage=storage)
     assert (path / f'run.{"mcap" if storage == "mcap" else "db3"}').exists()
     back = read_bag(path)
+    assert lost_in_transport(path) is None   # only the recorder node's bags count losses
     assert list(back.axes) == list(AXES)
     assert back.control_period == DT
     assert back.config['profile'] == rec.config['profile']

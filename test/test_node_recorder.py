@@ -24,7 +24,7 @@ sample of the 1 kHz closed loop is checked in test_node_sim_loop.py.
 import signal
 
 from hydroservo_ros import topics
-from hydroservo_ros.experiment.bag import read_bag
+from hydroservo_ros.experiment.bag import lost_in_transport, read_bag
 from hydroservo_ros.model.measurement import AXES
 from hydroservo_ros.nodes.options import RECORDER_READ_ONLY, RecorderParams
 from node_checks import (check_defaults_match_yaml, check_endpoints, check_parameters, CONFIG,
@@ -144,6 +144,8 @@ def test_records_a_bag_that_the_report_reads(ros, tmp_path):
     metadata = yaml.safe_load((path / 'metadata.yaml').read_text())
     info = metadata['rosbag2_bagfile_information']
     assert 'hydroservo_config' in info.get('custom_data', {})
+    # every message arrived (above): DDS reported none lost on the way, on any topic
+    assert lost_in_transport(path) == dict.fromkeys(node.topics, 0)
     from hydroservo_ros.__main__ import main
     assert main(['report', str(path), '--out', str(tmp_path / 'report')]) == 0
     assert (tmp_path / 'report' / 'metrics.json').exists()

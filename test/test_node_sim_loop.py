@@ -14,26 +14,33 @@
 
 """The simulated bench in closed loop on real ROS: plant_sim, reference, smc_controller, recorder.
 
-One run serves every test of the module: the four console scripts run as processes with the
-shipped parameter files (the recorder first, then the plant and the sliding-mode controller,
-the reference last, so the profile starts with the loop closed) for ``DURATION`` seconds of
-the profile plus a margin, while the test's probe, a plain rclpy subscriber
-(``qos_profile_sensor_data``, SingleThreadedExecutor), takes the position topics alongside
-the recorder. Then SIGINT stops them, the recorder last.
+Two runs serve the tests of the module: the four console scripts run as processes (the
+recorder first, then the plant and the sliding-mode controller, the reference last, so the
+profile starts with the loop closed) for ``DURATION`` seconds of the profile plus a margin,
+while the test's probe, a plain rclpy subscriber (``qos_profile_sensor_data``,
+SingleThreadedExecutor), takes the position topics alongside the recorder. Then SIGINT stops
+them, the recorder last. ``loop`` runs the shipped parameter files (1 kHz); ``held_loop`` the
+same files at ``HELD_RATE`` (:func:`launch_runs.write_config`).
 
-Checked: every process exits with 0 and its final message, no traceback; the recorded max |e|
-over the profile's first ``DURATION`` s is within a factor of 2 of the lockstep run
-(:func:`hydroservo_ros.experiment.runner.run_axis`, same bench, controller file, profile and
-period; a factor because the real loop has a transport delay and jitter the lockstep run has
-not; test_launch_sim.py checks the same through sim.launch.py); and the recorder kept every
-position sample the plain subscriber got (by stamp, over the span of the bag).
+Checked:
 
-The tracking comparison is skipped, with the numbers, when the bag shows the loop did not
-run at its rate (a position sample in fewer than ``MIN_RATE`` of the 1 ms periods of the
-window, or fewer commands than that fraction of the samples): on a machine that cannot give
-the simulator and the controller real time, a late tick of plant_sim integrates several
-periods and publishes once, and the sliding-mode loop then runs at a fraction of its rate,
-which is not the loop the lockstep run computes.
+- in both runs, every process exits with 0 and its final message, no traceback, and the
+  controller's last command is neutral;
+- in both runs, the recorder kept every position sample that reached it: each sample the
+  plain subscriber got is in the bag or among those DDS reported lost on the way to the
+  recorder (its message_lost count, in the bag's metadata);
+- in ``held_loop``, the loop kept its rate (a sample in at least ``MIN_RATE`` of the periods,
+  a command for that fraction of the samples) and the recorded max |e| over the profile's
+  first ``DURATION`` s is within a factor of 2 of the lockstep run
+  (:func:`hydroservo_ros.experiment.runner.run_axis`, same bench, controller file, profile and
+  period; a factor because the real loop has a transport delay and jitter the lockstep run
+  has not; test_launch_sim.py checks the same through sim.launch.py).
+
+Why the tracking is compared at ``HELD_RATE``, not at 1 kHz: on a 2-core machine the 1 kHz
+graph does not keep its rate (a late tick of plant_sim integrates several periods and
+publishes once, the sliding-mode loop then runs at a fraction of its rate), and that loop is
+not the one the lockstep run computes. At 100 Hz the graph keeps its rate and tracks within
+15 % of the lockstep run (the real-time graph issue, issue 10, measured 4.28 against 3.71 mm).
 """
 
 import dataclasses
@@ -44,7 +51,7 @@ import signal
 from hydroservo_ros import topics
 from hydroservo_ros.analysis.metrics import axis_metrics
 from hydroservo_ros.control.registry import make_controller
-from hydroservo_ros.experiment.bag import read_bag
+from hydroservo_ros.experiment.bag import lost_in_transport, read_bag
 from hydroservo_ros.experiment.profiles import ProfileParams
 from hydroservo_ros.experiment.runner import run_axis
 from hydroservo_ros.model.measurement import AXES
@@ -62,9 +69,12 @@ CONTROLLER = 'smc_ff_sigmoid'   # the catalog name of smc_controller.yaml (varia
 DURATION = 10.0                 # s of the profile compared with the lockstep run
 SKIP_START = 0.2                # s after the first reference (controller recovery_time 0.1 s)
 RATIO = 2.0
-#: Smallest fraction of the 1 kHz periods with a sample (and of samples with a command) for
-#: the tracking comparison (the recorder keeps every sample, test below).
+#: Smallest fraction of the periods with a sample (and of samples with a command) in the
+#: held loop's window: it fails below, with the numbers.
 MIN_RATE = 0.9
+#: Rate [Hz] of the loop compared with the lockstep run; HELD_STALE_TIMEOUT [s], 5 periods.
+HELD_RATE = 100.0
+HELD_STALE_TIMEOUT = 0.05
 NS = 1_000_000_000
 
 
@@ -74,13 +84,14 @@ def _wait(ros, condition, timeout, what, procs):
         raise AssertionError(f'{what} after {timeout} s\n{logs}')
 
 
-@pytest.fixture(scope='module')
-def loop(tmp_path_factory):
-    """Run the closed loop once; yield its bag, processes, exit codes and the probe's stamps."""
+def _closed_loop(tmp, config, rate):
+    """Run the closed loop once with the parameter files of ``config`` (plant_sim at ``rate``).
+
+    Yield its bag, processes, exit codes, the commands and the probe's position stamps [ns].
+    """
     from ros_harness import NodeProcess, RosGraph
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64
-    tmp = tmp_path_factory.mktemp('sim_loop')
     bag = tmp / 'bag'
     # A domain of its own, outside conftest.py's 1-100: other test sessions on the machine
     # (random domains in 1-100) run plant_sim and controllers too, and one in the same domain
@@ -97,15 +108,15 @@ def loop(tmp_path_factory):
             procs[name] = NodeProcess([name, *args], log_dir=tmp / 'proc')
             return procs[name]
 
-        start('recorder', *ros_args(CONFIG / 'recorder.yaml', output=str(bag)))
+        start('recorder', *ros_args(config / 'recorder.yaml', output=str(bag)))
         _wait(ros, lambda: 'recording' in procs['recorder'].output(), 30.0, 'recorder',
               procs.values())
-        start('plant_sim', *ros_args(CONFIG / 'bench.yaml', CONFIG / 'plant_sim.yaml'))
-        start('smc_controller', *ros_args(CONFIG / 'smc_controller.yaml'))
+        start('plant_sim', *ros_args(config / 'bench.yaml', config / 'plant_sim.yaml'))
+        start('smc_controller', *ros_args(config / 'smc_controller.yaml'))
         _wait(ros, lambda: all(plain.values()), 120.0, 'no position samples', procs.values())
         _wait(ros, lambda: ros.probe.count_publishers(topics.valve_cmd(AXIS)) >= 1, 120.0,
               'no controller', procs.values())
-        start('reference', *ros_args(CONFIG / 'reference.yaml'))
+        start('reference', *ros_args(config / 'reference.yaml'))
         _wait(ros, lambda: 'control resumed' in procs['smc_controller'].output(), 60.0,
               'the controller never resumed control', procs.values())
         ros.spin_for(DURATION + 2.0)
@@ -114,6 +125,7 @@ def loop(tmp_path_factory):
             codes[name] = procs[name].stop(signal.SIGINT, timeout=30.0)
             ros.spin_for(0.2)
         yield {'bag': bag, 'procs': procs, 'codes': codes, 'commands': commands,
+               'config': config, 'period': 1.0 / rate,
                'plain': {axis: sorted(m.header.stamp.sec * NS + m.header.stamp.nanosec
                                       for m in msgs) for axis, msgs in plain.items()}}
     finally:
@@ -121,6 +133,21 @@ def loop(tmp_path_factory):
             proc.close()
         ros.close()
         os.environ['ROS_DOMAIN_ID'] = session_domain
+
+
+@pytest.fixture(scope='module')
+def loop(tmp_path_factory):
+    """Run the loop as shipped: every node with its parameter file, at the bench's 1 kHz."""
+    yield from _closed_loop(tmp_path_factory.mktemp('sim_loop'), CONFIG, 1000.0)
+
+
+@pytest.fixture(scope='module')
+def held_loop(tmp_path_factory):
+    """Run the loop at ``HELD_RATE``, a rate the graph holds on a loaded 2-core machine."""
+    from launch_runs import write_config
+    tmp = tmp_path_factory.mktemp('sim_loop_held')
+    config = write_config(tmp / 'config', HELD_RATE, HELD_RATE, HELD_STALE_TIMEOUT)
+    yield from _closed_loop(tmp, config, HELD_RATE)
 
 
 def _bag_times(bag, topic):
@@ -150,7 +177,7 @@ def _bag_stamps(bag, topic):
     return [s for s, _ in _bag_rows(bag, topic)]
 
 
-def test_every_process_exits_cleanly_with_its_final_message(loop):
+def _check_exits(loop):
     assert loop['codes'] == dict.fromkeys(loop['codes'], 0)
     # (the reference node has no final message: its start line shows it ran)
     final = {'plant_sim': 'stopped after', 'smc_controller': 'shutdown: neutral published',
@@ -177,19 +204,23 @@ def _loop_rate(bag):
     return len(pos), len(commands)
 
 
-def test_closed_loop_tracks_like_the_lockstep_run(loop):
-    positions, commands = _loop_rate(loop['bag'])
-    if positions < MIN_RATE * DURATION * 1000.0 or commands < MIN_RATE * positions:
-        # Not a pass: the machine did not give the loop its 1 kHz (plant_sim published a
-        # sample in fewer periods, or the controller answered fewer samples), and a
-        # sliding-mode loop sampled slower is not the loop being compared.
-        pytest.skip(f'the loop did not run at its 1 kHz: {positions} position samples and '
-                    f'{commands} commands in the {DURATION:g} s window (wanted '
-                    f'{MIN_RATE:.0%} of {DURATION * 1000:.0f}): the machine is too loaded for a '
-                    'real-time comparison')
-    record = read_bag(loop['bag'])
+@pytest.mark.parametrize('run', ['loop', 'held_loop'])
+def test_every_process_exits_cleanly_with_its_final_message(request, run):
+    _check_exits(request.getfixturevalue(run))
+
+
+def test_closed_loop_tracks_like_the_lockstep_run(held_loop):
+    period = held_loop['period']
+    positions, commands = _loop_rate(held_loop['bag'])
+    # The graph at HELD_RATE keeps its rate on these machines (issue 10 measured 1 kHz, which
+    # it does not hold on 2 cores: that loop is no replica of the lockstep run).
+    assert positions >= MIN_RATE * DURATION / period and commands >= MIN_RATE * positions, (
+        f'the loop did not run at its {1 / period:g} Hz: {positions} position samples and '
+        f'{commands} commands in the {DURATION:g} s window')
+    record = read_bag(held_loop['bag'])
     rec = record.axes[AXIS]
     assert rec.controller == CONTROLLER
+    assert record.control_period == pytest.approx(period)
     finite = np.flatnonzero(np.isfinite(rec.reference_position))
     assert finite.size, 'no reference recorded'
     t_ref = float(rec.t[finite[0]])
@@ -199,12 +230,15 @@ def test_closed_loop_tracks_like_the_lockstep_run(loop):
     shifted = dataclasses.replace(rec, t=np.asarray(rec.t) - t_ref)
     measured = axis_metrics(shifted, SKIP_START, t_end=DURATION)['max_abs_error_m']
 
-    bench = load_bench(CONFIG / 'bench.yaml')
-    profile = from_mapping(ProfileParams, read_ros_params(CONFIG / 'reference.yaml',
+    config = held_loop['config']
+    bench = load_bench(config / 'bench.yaml')
+    profile = from_mapping(ProfileParams, read_ros_params(config / 'reference.yaml',
                                                           'reference').get('profile', {}))
-    lockstep = run_axis(bench, AXIS, make_controller(CONTROLLER, bench, AXIS, None, 1e-3),
-                        profile, DURATION, 1e-3)
+    law = make_controller(CONTROLLER, bench, AXIS, config / 'smc_controller.yaml', period)
+    lockstep = run_axis(bench, AXIS, law, profile, DURATION, period)
     expected = axis_metrics(lockstep, SKIP_START)['max_abs_error_m']
+    print(f'max |e| {measured * 1e3:.3f} mm, lockstep {expected * 1e3:.3f} mm; '
+          f'{positions} samples, {commands} commands')
     assert expected / RATIO <= measured <= RATIO * expected, (measured, expected)
 
     # The traction axis got no command: neutral valve, only the slow leakage creep of the
@@ -213,31 +247,40 @@ def test_closed_loop_tracks_like_the_lockstep_run(loop):
     assert not np.any(traction.command)
     idle = BenchPlant(bench)
     x0 = idle.state('traction')[0]
-    for _ in range(int((traction.t[-1] - traction.t[0]) * 1000) + 1):
-        idle.step(1e-3, {})
+    for _ in range(int((traction.t[-1] - traction.t[0]) / period) + 1):
+        idle.step(period, {})
     creep = abs(idle.state('traction')[0] - x0)
     assert np.ptp(traction.position) <= 1.1 * creep + 1e-5, (np.ptp(traction.position), creep)
 
 
-def test_recorder_kept_every_sample_the_plain_subscriber_got(loop):
+@pytest.mark.parametrize('run', ['loop', 'held_loop'])
+def test_recorder_kept_every_sample_that_reached_it(request, run):
+    """Every sample the plain subscriber got is in the bag, or DDS reported it lost.
+
+    The recorder counts, per topic, the samples DDS reports lost on their way to it (its
+    subscriptions' message_lost event, a gap in the publisher's sequence numbers): those never
+    reached its process. A sample the subscriber got, missing from the bag and not counted
+    lost would be one the recorder dropped itself.
+    """
+    loop = request.getfixturevalue(run)
+    period_ns = round(loop['period'] * NS)
+    lost = lost_in_transport(loop['bag'])
+    assert lost is not None and set(lost) >= {topics.position(a) for a in AXES}, lost
     for axis in AXES:
-        recorded = _bag_stamps(loop['bag'], topics.position(axis))
+        topic = topics.position(axis)
+        recorded = _bag_stamps(loop['bag'], topic)
         plain = loop['plain'][axis]
-        assert len(recorded) > 1000 and len(plain) > 100, (len(recorded), len(plain))
+        assert len(recorded) > 500 and len(plain) > 100, (len(recorded), len(plain))
         assert len(set(recorded)) == len(recorded), 'a sample recorded twice'
-        assert all((s - recorded[0]) % 1_000_000 == 0 for s in recorded)   # plant_sim's grid
+        assert all((s - recorded[0]) % period_ns == 0 for s in recorded)   # plant_sim's grid
         lo, hi = recorded[0], recorded[-1]
         seen = {s for s in plain if lo <= s <= hi}
         missed = seen - set(recorded)
-        grid = (hi - lo) // 1_000_000 + 1
-        print(f'{axis}: grid {grid}, recorder {len(recorded)} ({len(recorded) / grid:.1%}), '
-              f'plain subscriber {len(seen)} ({len(seen) / grid:.1%}), recorder missed '
-              f"{len(missed)} of the plain subscriber's")
-        # The goal is none missed. Measured: none under heavy load, 2-5 % of the plain
-        # subscriber's samples on an idle 2-core machine where plant_sim reaches 65-72 % of its
-        # grid (with the SingleThreadedExecutor the recorder missed 65 % of them). Until the
-        # cause is found, the test holds what the recorder reaches now: more samples than the
-        # plain subscriber, and at most 8 % of its samples missing.
-        assert len(recorded) >= len(seen), (len(recorded), len(seen))
-        assert len(missed) <= 0.08 * len(seen), \
-            f'{len(missed)} of {len(seen)} samples the plain subscriber got'
+        grid = (hi - lo) // period_ns + 1
+        print(f'{run} {axis}: grid {grid}, recorder {len(recorded)} '
+              f'({len(recorded) / grid:.1%}), plain subscriber {len(seen)} '
+              f'({len(seen) / grid:.1%}), recorder missed {len(missed)} of the plain '
+              f"subscriber's, DDS reported {lost[topic]} lost on the way to the recorder")
+        assert len(missed) <= lost[topic], (
+            f'{len(missed)} of the {len(seen)} samples the plain subscriber got are not in the '
+            f'bag, but DDS reported only {lost[topic]} lost on the way to the recorder')

@@ -67,7 +67,7 @@ RCLPY_PARAMETERS = {'use_sim_time', 'start_type_description_service'}
 #: Generous: six Python processes import numpy/scipy/numba and discover each other on 2 cores
 #: shared with other work; a CLI call there can take 20 s (measured under a load of 15).
 START_TIMEOUT = 120.0
-CLI_TIMEOUT = 90.0
+CLI_TIMEOUT = 60.0
 
 
 def node_classes(node: str) -> tuple[type, ...]:
@@ -88,14 +88,24 @@ def node_classes(node: str) -> tuple[type, ...]:
 
 
 def ros2(*args: str, timeout: float = CLI_TIMEOUT) -> subprocess.CompletedProcess:
-    """Run ``ros2 ARGS``; a hung CLI call fails the test (TimeoutExpired).
+    """Run ``ros2 ARGS``; a CLI call that hangs twice fails the test (TimeoutExpired).
 
-    ros2param gives a node's parameter services 5 s to be discovered by the CLI's fresh
-    participant, which a starved machine can exceed: such a call is repeated (twice at most;
-    every call here is idempotent).
+    Every call here is idempotent and is repeated once (twice at most) when:
+
+    - ros2param's 5 s for discovering the node's parameter services ran out, which a starved
+      machine can exceed;
+    - the call hung: ros2param 0.32 spins on the service's answer without a timeout
+      (ros2/ros2cli#1159), so one request or answer lost while the CLI's fresh participant
+      and the node are still matching each other blocks it for good (seen once in CI, with
+      six CLI calls in flight on a loaded 1 kHz graph).
     """
-    for _ in range(2):
-        result = run_ros2(args, timeout=timeout)
+    for attempt in range(2):
+        try:
+            result = run_ros2(args, timeout=timeout)
+        except subprocess.TimeoutExpired:
+            if attempt:
+                raise
+            continue
         if 'Wait for service timed out' not in result.stdout + result.stderr:
             break
     return result

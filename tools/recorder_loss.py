@@ -31,7 +31,10 @@ Printed, over the stamps both receivers cover (plant_sim stamps sample k at t0 +
 plain subscriber the samples received, their loss against the grid, and the samples the
 other one received but this one did not. plant_sim does not publish the samples it skips on
 a late tick (it publishes the newest one only), so the loss against the grid includes those;
-the "missed" column does not. A benchmark on a shared machine: the numbers vary with load.
+the "missed" column does not. The last lines: the samples DDS reported lost on their way to
+the recorder (the recorder's message_lost count, from the bag's metadata) and the runs of
+consecutive samples the recorder missed. A benchmark on a shared machine: the numbers vary
+with load.
 """
 
 from __future__ import annotations
@@ -107,6 +110,30 @@ def summary(recorded: list[int], plain: list[int]) -> dict[str, dict[str, float]
     return out
 
 
+def missed_runs(recorded: list[int], plain: list[int]) -> list[tuple[float, int]]:
+    """Return (start [s], length) of the runs of samples only the plain subscriber got.
+
+    A run: consecutive samples (gaps of at most 3 ms) the recorder missed; its start is the
+    time after the first sample of the common window.
+    """
+    lo, hi = max(min(recorded), min(plain)), min(max(recorded), max(plain))
+    have = set(recorded)
+    missed = sorted(s for s in plain if lo <= s <= hi and s not in have)
+    runs: list[tuple[float, int]] = []
+    start, last, length = None, None, 0
+    for stamp in missed:
+        if last is not None and stamp - last <= 3 * PERIOD_NS:
+            length += 1
+        else:
+            if start is not None:
+                runs.append(((start - lo) / 1e9, length))
+            start, length = stamp, 1
+        last = stamp
+    if start is not None:
+        runs.append(((start - lo) / 1e9, length))
+    return runs
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the measurement and print the table."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
@@ -178,6 +205,15 @@ def main(argv: list[str] | None = None) -> int:
         r = result[name]
         print(f'{name:17s} received {r["received"]:6d}  loss {r["loss_percent"]:6.2f} %  '
               f'missed (the other got them) {r["missed_that_other_got"]:5d}')
+    from hydroservo_ros.experiment.bag import lost_in_transport
+    lost = lost_in_transport(bag) or {}
+    print(f'the recorder counted {lost.get(topic, "no")} samples of {topic} lost in transport '
+          '(DDS message_lost) before they reached it')
+    runs = missed_runs(recorded, plain)
+    if runs:
+        print(f'runs of samples the recorder missed: {len(runs)}, the longest '
+              f'{max(n for _, n in runs)}; (t [s], length): '
+              + ', '.join(f'({t:.2f}, {n})' for t, n in runs[:20]))
     return 0
 
 

@@ -73,6 +73,9 @@ def frame_load_cell(axis: str) -> str:
 DIAGNOSTICS_PERIOD = 1.0
 #: Key of the package version in the config YAML.
 VERSION_KEY = 'hydroservo_ros_version'
+#: Key, in a recorder bag's metadata custom_data, of the per-topic counts of the messages DDS
+#: reported lost before they reached the recorder (YAML mapping topic -> count).
+LOST_KEY = 'hydroservo_lost_in_transport'
 
 _NS = 1_000_000_000
 _POSITION_RE = re.compile(r'^/([^/]+)/position$')
@@ -617,6 +620,26 @@ def _open_reader(path: Path) -> Any:
                 'try `mcap recover` on it' if 'end magic' in str(err) else '')
         raise BagError(f'{path}: cannot open bag: {type(err).__name__}: {err}{hint}') from err
     return reader
+
+
+def lost_in_transport(path: str | Path) -> dict[str, int] | None:
+    """Return the recorder node's count of messages lost before they reached it, by topic.
+
+    Args:
+        path: A bag directory written by the recorder node (``custom_data`` of its
+            metadata.yaml, key ``LOST_KEY``).
+
+    Returns:
+        The counts; None for a bag that has none (written by ``experiment`` or ``ros2 bag``).
+    """
+    meta = Path(path) / 'metadata.yaml'
+    if not meta.is_file():
+        return None
+    info = (yaml.safe_load(meta.read_text()) or {}).get('rosbag2_bagfile_information', {})
+    text = (info.get('custom_data') or {}).get(LOST_KEY)
+    if text is None:
+        return None
+    return {str(topic): int(n) for topic, n in (yaml.safe_load(text) or {}).items()}
 
 
 def _axis_order(names: list[str]) -> list[str]:

@@ -42,9 +42,18 @@ Keeping every sample
     SingleThreadedExecutor's cost per message) and the callback does nothing but hand the
     serialized bytes to the
     writer, stamped with the system clock (``time.time_ns``, as ``ros2 bag record`` without
-    ``--use-sim-time``; the node clock when ``use_sim_time`` is set at start-up). Measured with
-    tools/recorder_loss.py: in the closed loop the recorder now keeps every position sample a
-    plain rclpy subscriber next to it gets (before: 12-20 % of them were missing).
+    ``--use-sim-time``; the node clock when ``use_sim_time`` is set at start-up).
+
+What the recorder cannot keep: the sensor topics are best effort, and a sample that never
+reaches the recorder's process is gone. Each subscription counts those through its DDS
+``message_lost`` event (sequence gaps of a publisher); /diagnostics reports them per window
+(WARN), the final log line and the bag's metadata per topic (custom_data, read by
+:func:`hydroservo_ros.experiment.bag.lost_in_transport`). Measured with
+tools/recorder_loss.py in the 1 kHz closed loop on an idle 2-core machine: the recorder gets
+more position samples than a plain rclpy subscriber next to it, and the few of the
+subscriber's that it misses (0-5 %, in runs of 10-100 ms that hit every topic at once) are
+fewer than, or as many as, DDS reports lost: everything that reaches the process is written
+(before the fix, 12-20 % of the subscriber's samples were missing).
 
 Stopping: SIGINT or SIGTERM (``ros2 launch`` sends SIGINT) closes the bag cleanly.
 """
@@ -64,6 +73,7 @@ from hydroservo_ros.nodes.common import (BenchNode, ConfigPublisher, Diagnostics
                                          now_ns, ParameterGroups, qos_for, RECORDER, run)
 from hydroservo_ros.nodes.options import RECORDER_READ_ONLY, RecorderParams
 from hydroservo_ros.params import ParameterError
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.qos import HistoryPolicy, QoSProfile
 import yaml
 
@@ -146,7 +156,9 @@ class RecorderNode(BenchNode):
         self._connections: dict[str, Any] = {}
         # One [count] list per topic: the callback's only bookkeeping is one increment.
         self._counts = {topic: [0] for topic in self.topics}
+        self._lost = {topic: [0] for topic in self.topics}
         self._window_start = dict.fromkeys(self.topics, 0)
+        self._lost_window_start = dict.fromkeys(self.topics, 0)
         self._configs: dict[str, str] = {}
         use_sim_time = self.get_parameter('use_sim_time').value
         self._receive_ns = (lambda: now_ns(self)) if use_sim_time else time.time_ns
@@ -155,8 +167,10 @@ class RecorderNode(BenchNode):
             self._connections[topic] = self._writer.add_connection(
                 topic, msgtype, typestore=self._typestore,
                 offered_qos_profiles=[bag_qos(topic)])
-            self.create_subscription(types.get(msgtype), topic, self._callback(topic),
-                                     subscription_qos(topic), raw=True)
+            self.create_subscription(
+                types.get(msgtype), topic, self._callback(topic), subscription_qos(topic),
+                raw=True, event_callbacks=SubscriptionEventCallbacks(
+                    message_lost=self._lost_callback(topic)))
         if topics.CONFIG not in self._connections:
             self._connections[topics.CONFIG] = None   # merged config only, see on_shutdown
         self._started_ns = now_ns(self)
@@ -196,9 +210,26 @@ class RecorderNode(BenchNode):
                 counter[0] += 1
         return callback
 
+    def _lost_callback(self, topic: str):
+        counter = self._lost[topic]
+
+        def on_message_lost(info: Any) -> None:
+            counter[0] += info.total_count_change
+        return on_message_lost
+
     def counts(self) -> dict[str, int]:
         """Return the number of messages written so far, by topic."""
         return {topic: counter[0] for topic, counter in self._counts.items()}
+
+    def lost(self) -> dict[str, int]:
+        """Return the messages DDS reported lost before they reached the recorder, by topic.
+
+        The subscriptions' ``message_lost`` event (rmw ``RMW_EVENT_MESSAGE_LOST``; Fast DDS
+        raises it for the gaps in a writer's sequence numbers): samples that never reached
+        this process, e.g. while its DDS receive thread got no CPU. Every sample that does
+        reach it is written.
+        """
+        return {topic: counter[0] for topic, counter in self._lost.items()}
 
     def _remember_config(self, data: bytes) -> None:
         try:
@@ -241,16 +272,28 @@ class RecorderNode(BenchNode):
         return yaml.safe_dump(doc, sort_keys=False)
 
     def _publish_diagnostics(self) -> None:
-        counts = self.counts()
+        counts, lost = self.counts(), self.lost()
         silent = [t for t, n in counts.items()
                   if n == self._window_start[t] and t != topics.CONFIG]
+        lost_now = {t: n - self._lost_window_start[t] for t, n in lost.items()
+                    if n > self._lost_window_start[t]}
+        problems = []
+        if silent:
+            problems.append(f'no messages on {len(silent)} topics')
+        if lost_now:
+            problems.append(f'{sum(lost_now.values())} messages lost in transport on '
+                            f'{len(lost_now)} topics')
         self._diagnostics.publish([messages.DiagnosticStatusData(
-            level=messages.WARN if silent else messages.OK,
+            level=messages.WARN if problems else messages.OK,
             name=f'{self.get_name()}: bag', hardware_id='recorder',
-            message=(f'no messages on {len(silent)} topics' if silent else 'recording'),
+            message='; '.join(problems) or 'recording',
             values={'bag': str(self.path), 'messages': str(sum(counts.values())),
-                    'silent_topics': ' '.join(silent)})])
+                    'silent_topics': ' '.join(silent),
+                    'lost_in_transport': str(sum(lost.values())),
+                    'lost_in_transport_window': ' '.join(f'{t}={n}'
+                                                         for t, n in lost_now.items())})])
         self._window_start = counts
+        self._lost_window_start = lost
 
     def close(self) -> None:
         """Write the merged configuration and close the bag (idempotent)."""
@@ -270,10 +313,15 @@ class RecorderNode(BenchNode):
                                                              topics.STRING))
             if hasattr(self._writer, 'set_custom_data'):
                 self._writer.set_custom_data(CUSTOM_DATA_KEY, text)
+                self._writer.set_custom_data(bag.LOST_KEY, yaml.safe_dump(self.lost()))
         finally:
             self._writer.close()
         total = sum(self.counts().values())
-        self.get_logger().info(f'bag closed: {self.path} ({total} messages)')
+        lost = {t: n for t, n in self.lost().items() if n}
+        self.get_logger().info(
+            f'bag closed: {self.path} ({total} messages; lost in transport before reaching '
+            f'the recorder: {sum(lost.values())}'
+            + (f': {", ".join(f"{t} {n}" for t, n in lost.items())})' if lost else ')'))
 
     def on_shutdown(self) -> None:
         """Close the bag cleanly."""
