@@ -216,6 +216,12 @@ def node_statuses(arrays: Iterable[Any], node_name: str) -> list[Mapping[str, An
     return [s for s in diagnostics_levels(arrays) if s['name'].startswith(f'{node_name}: ')]
 
 
+#: Parameters of a controller node driven by :class:`ControllerRig`: the rig feeds samples in
+#: lockstep with the node's commands, at whatever rate the test machine allows and not at the
+#: node's control period, so the timing monitor stays off (test_node_timing.py tests it).
+RIG_PARAMS = {'timing_monitor': False}
+
+
 class ControllerRig:
     """Feeds one controller node like the bench does: sensors and reference, sample by sample.
 

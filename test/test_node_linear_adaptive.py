@@ -18,7 +18,7 @@ import math
 import time
 
 from hydroservo_ros.nodes.linear_controller import LinearControllerNode
-from node_checks import collect_diagnostics, ControllerRig, diagnostics_levels
+from node_checks import collect_diagnostics, ControllerRig, diagnostics_levels, RIG_PARAMS
 from ros_harness import CONFIG
 
 YAML = CONFIG / 'linear_controller.yaml'
@@ -46,6 +46,7 @@ def estimates(diags):
 
 def start(ros, **params):
     params.setdefault('stale_timeout', 2.0)
+    params.update(RIG_PARAMS)
     node = ros.start(LinearControllerNode, YAML, deadzone='adaptive',
                      diagnostics_period=0.2, deadzone_hold_time=0.05, **params)
     rig = ControllerRig(ros)

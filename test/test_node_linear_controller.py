@@ -31,14 +31,14 @@ from hydroservo_ros.nodes.linear_controller import LinearControllerNode
 from hydroservo_ros.nodes.options import CONTROLLER_READ_ONLY, ControllerNodeOptions
 from node_checks import (check_defaults_match_yaml, check_endpoints, check_parameters,
                          collect_diagnostics, CONFIG, ControllerRig, joint_state,
-                         node_statuses, params_file, ros_args)
+                         node_statuses, params_file, RIG_PARAMS, ros_args)
 import pytest
 
 YAML = CONFIG / 'linear_controller.yaml'
 NAME = 'linear_controller'
 AXIS = 'compression'
 #: Long enough that a loaded test machine never makes the inputs stale by itself.
-CALM = {'stale_timeout': 2.0}
+CALM = {'stale_timeout': 2.0, **RIG_PARAMS}
 
 
 def _running(rig):
@@ -96,7 +96,7 @@ def test_measurement_leads_to_the_core_controllers_command(ros, tmp_path):
 
 
 def test_stale_measurement_gives_neutral_and_warns(ros):
-    ros.start(LinearControllerNode, YAML, diagnostics_period=0.1)
+    ros.start(LinearControllerNode, YAML, **RIG_PARAMS, diagnostics_period=0.1)
     diagnostics = collect_diagnostics(ros)
     rig = ControllerRig(ros)
     _running(rig)
@@ -111,7 +111,7 @@ def test_stale_measurement_gives_neutral_and_warns(ros):
 
 
 def test_nan_position_gives_neutral(ros):
-    ros.start(LinearControllerNode, YAML, diagnostics_period=0.1)
+    ros.start(LinearControllerNode, YAML, **RIG_PARAMS, diagnostics_period=0.1)
     diagnostics = collect_diagnostics(ros)
     rig = ControllerRig(ros)
     _running(rig)
@@ -180,7 +180,7 @@ def test_valid_update_takes_effect_and_keeps_the_integrator(ros, tmp_path):
 
 
 def test_stale_timeout_update_reschedules_the_watchdog(ros):
-    node = ros.start(LinearControllerNode, YAML)
+    node = ros.start(LinearControllerNode, YAML, **RIG_PARAMS)
     assert ros.set_parameter(NAME, 'stale_timeout', 0.2) == 'Set parameter successful'
     periods = sorted(t.timer_period_ns for t in node.timers if not t.is_canceled())
     assert periods == [50_000_000, 1_000_000_000]   # min(0.05, 0.2 / 2) s and 1 Hz
@@ -200,7 +200,7 @@ def test_alternating_reasons_are_each_logged_once(ros):
     # than stale_timeout: each sample says "reference stale", the watchdog between samples
     # "no position". Once seen in the field: 98 warnings in 37 s, one per switch.
     axis = 'traction'
-    ros.start(LinearControllerNode, YAML, axis=axis)
+    ros.start(LinearControllerNode, YAML, **RIG_PARAMS, axis=axis)
     rig = ControllerRig(ros, axis)
     for _ in range(25):
         ros.publish(topics.position(axis), joint_state(axis, 0.2))
@@ -237,7 +237,8 @@ def test_signal_stops_the_process_with_a_final_neutral_command(ros, processes, t
     # The shipped file, then CALM: a loaded machine must not make the node neutral just
     # before the signal (the final neutral command would then prove nothing).
     calm = tmp_path / 'calm.yaml'
-    calm.write_text(f'{NAME}:\n  ros__parameters:\n    stale_timeout: 2.0\n')
+    calm.write_text(f'{NAME}:\n  ros__parameters:\n    stale_timeout: 2.0\n'
+                    '    timing_monitor: false\n')
     proc = processes([NAME, *ros_args(YAML, calm)])
     rig = ControllerRig(ros, timeout=30.0)
     assert rig.run_until(lambda: rig.commands() and rig.commands()[-1] != 0.0, timeout=30.0), \

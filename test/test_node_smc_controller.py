@@ -30,14 +30,14 @@ from hydroservo_ros.nodes.options import CONTROLLER_READ_ONLY, ControllerNodeOpt
 from hydroservo_ros.nodes.smc_controller import SmcControllerNode
 from node_checks import (check_defaults_match_yaml, check_endpoints, check_parameters,
                          collect_diagnostics, CONFIG, ControllerRig, node_statuses, params_file,
-                         ros_args)
+                         RIG_PARAMS, ros_args)
 import pytest
 
 YAML = CONFIG / 'smc_controller.yaml'
 NAME = 'smc_controller'
 AXIS = 'compression'
 #: Long enough that a loaded test machine never makes the inputs stale by itself.
-CALM = {'stale_timeout': 2.0}
+CALM = {'stale_timeout': 2.0, **RIG_PARAMS}
 
 
 def _running(rig):
@@ -111,7 +111,7 @@ def _count(ros, text):
 
 
 def test_stale_position_gives_neutral_and_warns(ros):
-    ros.start(SmcControllerNode, YAML)
+    ros.start(SmcControllerNode, YAML, **RIG_PARAMS)
     diagnostics = collect_diagnostics(ros)
     rig = ControllerRig(ros)
     _running(rig)
@@ -126,7 +126,7 @@ def test_stale_position_gives_neutral_and_warns(ros):
 
 
 def test_stale_reference_gives_neutral(ros):
-    ros.start(SmcControllerNode, YAML)
+    ros.start(SmcControllerNode, YAML, **RIG_PARAMS)
     diagnostics = collect_diagnostics(ros)
     rig = ControllerRig(ros)
     _running(rig)
@@ -167,7 +167,7 @@ def test_nan_gives_neutral_then_recovers_after_recovery_time(ros, tmp_path):
 
 
 def test_nan_reference_gives_neutral(ros):
-    ros.start(SmcControllerNode, YAML)
+    ros.start(SmcControllerNode, YAML, **RIG_PARAMS)
     rig = ControllerRig(ros)
     _running(rig)
     rig.reference = math.nan
@@ -179,7 +179,7 @@ def test_nan_reference_gives_neutral(ros):
 
 
 def test_classic_variant_ignores_missing_pressures(ros):
-    node = ros.start(SmcControllerNode, YAML)
+    node = ros.start(SmcControllerNode, YAML, **RIG_PARAMS)
     rig = ControllerRig(ros)
     rig.send_pressures = False
     rig.run(0.3)       # the feed-forward variant needs the pressures: neutral
@@ -232,7 +232,7 @@ def test_valid_gain_update_takes_effect_and_keeps_state(ros, tmp_path):
 
 
 def test_exception_in_a_callback_publishes_neutral_and_propagates(ros, monkeypatch):
-    node = ros.start(SmcControllerNode, YAML)
+    node = ros.start(SmcControllerNode, YAML, **RIG_PARAMS)
     rig = ControllerRig(ros)
     _running(rig)
 
@@ -254,7 +254,8 @@ def test_signal_stops_the_process_with_a_final_neutral_command(ros, processes, t
     # The shipped file, then CALM: a loaded machine must not make the node neutral just
     # before the signal (the final neutral command would then prove nothing).
     calm = tmp_path / 'calm.yaml'
-    calm.write_text(f'{NAME}:\n  ros__parameters:\n    stale_timeout: 2.0\n')
+    calm.write_text(f'{NAME}:\n  ros__parameters:\n    stale_timeout: 2.0\n'
+                    '    timing_monitor: false\n')
     proc = processes([NAME, *ros_args(YAML, calm, executor=executor)])
     rig = ControllerRig(ros, timeout=30.0)
     assert rig.run_until(lambda: rig.commands() and rig.commands()[-1] != 0.0, timeout=30.0), \

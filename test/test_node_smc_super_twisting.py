@@ -21,7 +21,7 @@ from hydroservo_ros.control import smc
 from hydroservo_ros.control.smc import SmcController
 from hydroservo_ros.model.measurement import AxisMeasurement, Reference
 from hydroservo_ros.nodes.smc_controller import SmcControllerNode
-from node_checks import collect_diagnostics, ControllerRig, diagnostics_levels
+from node_checks import collect_diagnostics, ControllerRig, diagnostics_levels, RIG_PARAMS
 import pytest
 from ros_harness import CONFIG
 
@@ -33,6 +33,7 @@ PERIOD = 0.01
 def start(ros, **params):
     # A generous stale_timeout: the rig's 1 ms cadence is not kept on a loaded machine.
     params.setdefault('stale_timeout', 2.0)
+    params.update(RIG_PARAMS)
     node = ros.start(SmcControllerNode, YAML, variant='super_twisting', **params)
     rig = ControllerRig(ros)
     # Discovery of the pressure topics is not instant: feed samples until control runs.

@@ -37,6 +37,18 @@ Inputs and safety
     reason is logged once per neutral episode (until control resumes), whatever order the
     reasons come in, and in a later episode again at most once per ``REASON_LOG_PERIOD``.
 
+Timing
+    With ``timing_monitor`` true (the default) a :class:`~hydroservo_ros.control.timing.\
+TimingMonitor` watches the receive times of the position samples and the sensor-to-command
+    delay (command time minus the sample's header stamp; samples stamped 0 are not counted).
+    When the p95 interval over ``timing_window`` exceeds ``timing_max_interval`` control
+    periods, one interval exceeds ``timing_max_gap`` periods, or the p95 delay exceeds
+    ``timing_max_delay`` periods, the node publishes neutral, logs and reports ERROR with
+    the measured figures ("timing: ..."), and resumes (after ``recovery_time``, like any
+    neutral period) only when the timing has stayed inside the envelope for
+    ``timing_recovery`` s. The loop the law was discretized for is a regular one at
+    ``control_period``; a loop that cannot keep it is stopped, never run silently unstable.
+
 Fault latch and its reset
     The core controller latches a fault on any non-finite input or output
     (``KernelController.fault``) and then returns neutral until ``reset()``. The node resets
@@ -66,6 +78,7 @@ from typing import Any
 
 from hydroservo_ros import messages, topics
 from hydroservo_ros.control.base import KernelController
+from hydroservo_ros.control.timing import TimingLimits, TimingMonitor
 from hydroservo_ros.model.measurement import AxisMeasurement, Reference
 from hydroservo_ros.nodes.common import (BenchNode, COMMAND_QOS, ConfigPublisher,
                                          DiagnosticsPublisher, now_ns, NS_PER_S,
@@ -180,6 +193,16 @@ class ControllerNode(BenchNode):
         self._recovery_ns = int(options.recovery_time * NS_PER_S)
         self._auto_reset = options.auto_reset
         self._options = options
+        period = options.control_period
+        limits = TimingLimits(window=options.timing_window,
+                              max_interval=options.timing_max_interval * period,
+                              max_gap=options.timing_max_gap * period,
+                              max_delay=options.timing_max_delay * period,
+                              recovery=options.timing_recovery)
+        old = getattr(self, '_timing', None)
+        if old is None or old.limits != limits:
+            self._timing = TimingMonitor(limits)
+        self._timing_on = options.timing_monitor
 
     def _make_timers(self) -> None:
         options = self._options
@@ -245,7 +268,8 @@ class ControllerNode(BenchNode):
         try:
             self._meas[POSITION] = joint_value(msg, self.axis)
             self._meas_ns[POSITION] = t
-            self._step(t)
+            stamp = msg.header.stamp
+            self._step(t, stamp.sec * NS_PER_S + stamp.nanosec)
         except Exception as exc:
             self._publish(0.0)
             self.get_logger().error(f'exception in the control step, neutral published: '
@@ -255,6 +279,7 @@ class ControllerNode(BenchNode):
     def _on_watchdog(self) -> None:
         t = now_ns(self)
         if t - self._meas_ns[POSITION] > self._stale_ns:
+            self._timing.reset()     # the samples stopped: the next one starts a new window
             self._neutral(t, f'no {CHANNEL_NAMES[POSITION]} for more than '
                              f'{self._options.stale_timeout:g} s', messages.WARN)
 
@@ -281,10 +306,14 @@ class ControllerNode(BenchNode):
             return 0.0
         return value
 
-    def _step(self, t: int) -> None:
+    def _step(self, t: int, stamp_ns: int = 0) -> None:
         bad = self._bad_input(t)
         if bad is not None:
+            self._timing.reset()     # a pause of the inputs is the watchdog's, not a timing
             self._neutral(t, *bad)
+            return
+        if self._timing_on and self._timing.sample(t):
+            self._neutral(t, f'timing: {self._timing.reason}', messages.ERROR)
             return
         if self._blocked:
             if self._good_since is None:
@@ -316,6 +345,9 @@ class ControllerNode(BenchNode):
             return
         self._counts['computed'] += 1
         self._publish(u)
+        if stamp_ns:
+            sent = now_ns(self)
+            self._timing.delay(sent, sent - stamp_ns)
 
     def _neutral(self, t: int, reason: str, level: int) -> None:
         self._publish(0.0)
@@ -350,6 +382,12 @@ class ControllerNode(BenchNode):
                   'fault_latched': str(self.controller.fault),
                   'last_command': f'{self._last_command:.6g}'}
         values.update({k: str(v) for k, v in self._counts.items()})
+        figures = self._timing.figures()
+        values.update({'timing_monitor': str(self._timing_on),
+                       'timing_trips': str(self._timing.trips),
+                       'interval_p95_ms': f'{figures["interval_p95"] * 1e3:.3f}',
+                       'interval_max_ms': f'{figures["interval_max"] * 1e3:.3f}',
+                       'delay_p95_ms': f'{figures["delay_p95"] * 1e3:.3f}'})
         self._diagnostics.publish([messages.DiagnosticStatusData(
             level=level, name=f'{self.get_name()}: {self.axis}', message=message,
             hardware_id=self.axis, values=values)] + self.extra_statuses())

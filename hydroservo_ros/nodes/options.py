@@ -71,6 +71,28 @@ class ControllerNodeOptions:
         'recovery_time of good data; false: stay neutral until this is set true again')
     diagnostics_period: float = param(1.0, 's', 'diagnostic_msgs convention (1 Hz)',
                                       'period of the /diagnostics status', low=0.1, high=60.0)
+    timing_monitor: bool = param(
+        True, '-', 'issue 10 (an irregular 1 kHz graph went unstable)',
+        'neutral command and ERROR while the sample timing leaves the envelope of the '
+        'timing_* parameters (hydroservo_ros.control.timing)')
+    timing_window: float = param(
+        0.05, 's', 'issue 10 (50 ms)', 'sliding window of the timing monitor',
+        low=1.0e-3, high=10.0)
+    timing_max_interval: float = param(
+        3.0, 'control periods', 'lockstep stable at 2 and 4 periods (3.15, 3.29 mm)',
+        'limit of the p95 of the intervals between position samples over timing_window',
+        low=1.0, high=1000.0)
+    timing_max_gap: float = param(
+        10.0, 'control periods', 'assumed (a tenth of plant_sim command_timeout at 1 kHz)',
+        'limit of any single interval between position samples', low=1.0, high=1.0e5)
+    timing_max_delay: float = param(
+        3.0, 'control periods', 'assumed (as timing_max_interval)',
+        'limit of the p95 of the sensor-to-command delay (command time minus the sample '
+        'stamp; unstamped samples are not counted) over timing_window', low=0.1, high=1.0e5)
+    timing_recovery: float = param(
+        0.5, 's', 'assumed (10 windows)',
+        'the timing must stay inside the envelope this long before control resumes',
+        low=0.0, high=60.0)
 
 
 @dataclass(frozen=True)
