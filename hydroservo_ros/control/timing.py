@@ -33,10 +33,13 @@ Once tripped it stays tripped until the envelope has held without a break for ``
 seconds. The controller node commands neutral while it is tripped and reports the figures
 (:meth:`TimingMonitor.figures`) with an ERROR on /diagnostics. The defaults
 (:class:`hydroservo_ros.nodes.options.ControllerNodeOptions`, in control periods T) and why:
-p95 interval 3 T over 50 ms (the lockstep runs at 2 T and 4 T stay stable, 3.15 and 3.29 mm
-against 3.09 mm at T; a loop sampled slower than every 3 T for 5 % of 50 ms is outside what
-was checked), one gap of 10 T (at 1 kHz 10 ms, a tenth of plant_sim's command_timeout), p95
-delay 3 T, recovery 0.5 s.
+
+- p95 interval 3 T over a window of 50 T: the lockstep runs at 2 T and 4 T stay stable (3.15
+  and 3.29 mm against 3.09 mm at T); a loop sampled slower than every 3 T for 5 % of the
+  window is outside what was checked;
+- one gap of 10 T (at 1 kHz 10 ms, a tenth of plant_sim's command_timeout);
+- p95 delay 3 T;
+- recovery 0.5 s.
 
 Pure Python, allocation-light (one deque entry per sample); no ROS.
 """

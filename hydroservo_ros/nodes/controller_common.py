@@ -41,7 +41,7 @@ Timing
     With ``timing_monitor`` true (the default) a :class:`~hydroservo_ros.control.timing.\
 TimingMonitor` watches the receive times of the position samples and the sensor-to-command
     delay (command time minus the sample's header stamp; samples stamped 0 are not counted).
-    When the p95 interval over ``timing_window`` exceeds ``timing_max_interval`` control
+    When the p95 interval over ``timing_window`` periods exceeds ``timing_max_interval`` control
     periods, one interval exceeds ``timing_max_gap`` periods, or the p95 delay exceeds
     ``timing_max_delay`` periods, the node publishes neutral, logs and reports ERROR with
     the measured figures ("timing: ..."), and resumes (after ``recovery_time``, like any
@@ -194,7 +194,7 @@ class ControllerNode(BenchNode):
         self._auto_reset = options.auto_reset
         self._options = options
         period = options.control_period
-        limits = TimingLimits(window=options.timing_window,
+        limits = TimingLimits(window=options.timing_window * period,
                               max_interval=options.timing_max_interval * period,
                               max_gap=options.timing_max_gap * period,
                               max_delay=options.timing_max_delay * period,

@@ -76,8 +76,8 @@ class ControllerNodeOptions:
         'neutral command and ERROR while the sample timing leaves the envelope of the '
         'timing_* parameters (hydroservo_ros.control.timing)')
     timing_window: float = param(
-        0.05, 's', 'issue 10 (50 ms)', 'sliding window of the timing monitor',
-        low=1.0e-3, high=10.0)
+        50.0, 'control periods', 'issue 10 (50 ms at 1 kHz)',
+        'sliding window of the timing monitor', low=5.0, high=1.0e5)
     timing_max_interval: float = param(
         3.0, 'control periods', 'lockstep stable at 2 and 4 periods (3.15, 3.29 mm)',
         'limit of the p95 of the intervals between position samples over timing_window',

@@ -1,0 +1,112 @@
+# Copyright 2026 hydroservo_ros contributors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""The controllers' timing monitor on real ROS: a loop that cannot keep its period is stopped.
+
+In-process: smc_controller at a 10 ms control period, fed by the test's rig, runs while the
+samples come every period, goes neutral with an ERROR naming the p95 interval when they come
+every 5 periods, and resumes once they are regular again for ``timing_recovery``.
+
+As processes: plant_sim, reference and smc_controller with their shipped files (1 kHz, the
+monitor on) while CPU hogs, two per core, take the machine: whatever the graph's rate, the
+load stays within the profile's range (plus ``ENVELOPE_MARGIN``), far from the end stops.
+"""
+
+import os
+import subprocess
+import sys
+
+from hydroservo_ros import topics
+from hydroservo_ros.nodes.smc_controller import SmcControllerNode
+from node_checks import (collect_diagnostics, CONFIG, ControllerRig, node_statuses,
+                         params_file, ros_args)
+import pytest
+
+pytest.importorskip('rclpy')
+
+NAME = 'smc_controller'
+YAML = CONFIG / 'smc_controller.yaml'
+AXIS = 'compression'
+PERIOD = 0.01
+#: How far [m] the load may leave the profile's range under overload (the end stops are 0.15 m
+#: beyond it).
+ENVELOPE_MARGIN = 0.005
+TIMING = {'control_period': PERIOD, 'stale_timeout': 1.0, 'timing_window': 30.0,
+          'timing_recovery': 0.3, 'diagnostics_period': 0.1}
+
+
+def test_irregular_samples_give_neutral_with_an_error_then_control_resumes(ros, tmp_path):
+    node = ros.start(SmcControllerNode, params_file(tmp_path, YAML, NAME, **TIMING))
+    diagnostics = collect_diagnostics(ros)
+    rig = ControllerRig(ros)
+    assert rig.run_until(lambda: rig.commands() and rig.commands()[-1] != 0.0, period=PERIOD), \
+        f'the controller never left neutral: {node._reason}'
+    rig.run(0.5, period=PERIOD)
+    assert node._timing.trips == 0, node._timing.reason
+    # Every 5th period: the loop the law was discretized for is gone.
+    assert rig.run_until(lambda: node._timing.tripped, timeout=10.0, period=5 * PERIOD)
+    rig.run(0.3, period=5 * PERIOD)
+    assert rig.commands()[-5:] == [0.0] * 5
+    assert 'timing: p95 sample interval' in node._reason
+    assert ros.spin_until(lambda: any(
+        s['level'] == 2 and 'timing: p95 sample interval' in s['message']
+        for s in node_statuses(diagnostics, NAME)), 5.0)
+    assert ros.logs(name=NAME, severity='WARN', contains='neutral command: timing:')
+    # Regular again: the window empties, timing_recovery and recovery_time pass, it resumes.
+    resumed = len(ros.logs(name=NAME, contains='control resumed'))
+    assert rig.run_until(lambda: len(ros.logs(name=NAME, contains='control resumed')) > resumed,
+                         timeout=20.0, period=PERIOD)
+    rig.run(0.2, period=PERIOD)
+    assert rig.commands()[-1] != 0.0
+    status = node_statuses(diagnostics, NAME)[-1]
+    assert status['values']['timing_trips'] == '1', status
+
+
+def test_timing_parameters_are_validated(ros, tmp_path):
+    node = ros.start(SmcControllerNode, YAML)
+    answer = ros.set_parameter(NAME, 'timing_max_interval', 0.5)
+    assert answer.startswith('Setting parameter failed') and 'timing_max_interval' in answer, \
+        answer
+    assert ros.set_parameter(NAME, 'timing_max_interval', 4.0) == 'Set parameter successful'
+    assert node._timing.limits.max_interval == pytest.approx(4.0 * node._options.control_period)
+
+
+def test_an_overloaded_graph_never_drives_the_load_into_an_end_stop(ros, processes):
+    from sensor_msgs.msg import JointState
+    positions = ros.collect(topics.position(AXIS), JointState)
+    plant = processes(['plant_sim', *ros_args(CONFIG / 'bench.yaml', CONFIG / 'plant_sim.yaml')])
+    controller = processes([NAME, *ros_args(YAML)])
+    reference = processes(['reference', *ros_args(CONFIG / 'reference.yaml')])
+    assert ros.spin_until(lambda: 'control resumed' in controller.output(), 120.0), \
+        controller.output()[-3000:]
+    hogs = [subprocess.Popen([sys.executable, '-c', 'while True: pass'])
+            for _ in range(2 * (os.cpu_count() or 1))]
+    try:
+        ros.spin_for(8.0)
+    finally:
+        for hog in hogs:
+            hog.kill()
+            hog.wait()
+    ros.spin_for(0.5)
+    for proc in (reference, controller, plant):
+        assert proc.stop(timeout=30.0) == 0, proc.output()[-3000:]
+    x = [m.position[0] for m in positions]
+    assert len(x) > 100
+    # config/reference.yaml: a sine of 0.05 m around 0.2 m; the stroke is 0.4 m. Without
+    # the monitor, under the same hogs, the loop overshot this envelope by 9-12 mm (0.141 to
+    # 0.262 m in 8 s; issue 10 saw it swing into the end stop).
+    low, high = 0.2 - 0.05 - ENVELOPE_MARGIN, 0.2 + 0.05 + ENVELOPE_MARGIN
+    print(f'{len(x)} samples, position {min(x):.4f}-{max(x):.4f} m; controller: '
+          f'{controller.output().count("neutral command: timing")} timing neutral lines')
+    assert low < min(x) and max(x) < high, (min(x), max(x))
