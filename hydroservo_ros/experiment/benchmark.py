@@ -32,6 +32,9 @@ other processes on the machine share its cores. With ``--cluster local:N`` or ``
 ADDRESS`` as well it runs the same sweep (nominal bench and variants) on local threads and on
 the Dask cluster and prints the speedup, the chunking, the scheduling overhead per chunk
 and whether the two results are identical (:func:`cluster_sweep_benchmark`).
+
+With ``--ros`` it measures the real-time ROS graph instead: the nodes as processes, each
+executor of ``--executors`` (:mod:`hydroservo_ros.experiment.ros_benchmark`).
 """
 
 from __future__ import annotations
@@ -79,8 +82,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='worker threads of --sweep (default 0: all cores)')
     parser.add_argument('--seed', type=int, default=1, help='seed of the --sweep variants')
     from hydroservo_ros.experiment.distributed import add_cluster_arguments
+    from hydroservo_ros.experiment.ros_benchmark import add_arguments as add_ros_arguments
 
     add_cluster_arguments(parser)
+    add_ros_arguments(parser)
 
 
 def radau_error(bench, axis: str, commands: np.ndarray, period: float) -> dict[str, float]:
@@ -271,6 +276,10 @@ def cluster_sweep_benchmark(args: argparse.Namespace) -> dict:
 
 def run(args: argparse.Namespace) -> int:
     """Run the benchmark and print its JSON."""
+    if args.ros:
+        from hydroservo_ros.experiment import ros_benchmark
+
+        return ros_benchmark.run(args)
     if args.sweep and (args.scheduler or args.cluster):
         from hydroservo_ros.experiment.distributed import ClusterError
 

@@ -1,0 +1,317 @@
+# Copyright 2026 hydroservo_ros contributors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""``python -m hydroservo_ros bench --ros``: the real-time ROS graph measured, as JSON.
+
+A benchmark, not a test: it starts the simulated bench as real processes (recorder,
+plant_sim, the controller node, reference; each ``python -m hydroservo_ros.nodes.<node>``
+with the shipped parameter files and ``-p executor:=<kind>``), runs ``--duration`` seconds
+of the reference's sine in real time, once per executor of ``--executors``, and prints per
+run, from the recorder's bag and /proc:
+
+- ``position``: samples recorded in the window against plant_sim's grid (duration / period;
+  a sample plant_sim skipped after a late tick counts as missing), their rate, and the
+  sample interval p50/p99/max from the header stamps and from the receive times;
+- ``commands``: valve commands recorded, per position sample;
+- ``sensor_to_command_ms``: for each command, its receive time minus the stamp of the newest
+  position sample received before it (both times taken by the recorder), p50/p99; and the
+  controller's own figure (its timing monitor's ``delay_p95_ms`` on /diagnostics);
+- ``cpu_percent``: per node process, user + system time over the window (100 = one core);
+- ``plant_sim``: its achieved rate and late ticks (its /diagnostics);
+- ``controller``: its timing-monitor trips and the neutral episodes it logged;
+- ``tracking``: max |e| over the window and its ratio to the offline lockstep run of the
+  same configuration (:func:`hydroservo_ros.experiment.runner.run_axis`).
+
+The graph is private: a random ROS_DOMAIN_ID (101-232), discovery on localhost only, Fast
+DDS over shared memory (unless FASTDDS_BUILTIN_TRANSPORTS is set). Needs rclpy in the
+interpreter's environment (the ``ros`` extra or a sourced Jazzy); this module itself does
+not import it. The numbers depend on what else runs on the machine: the load average is
+printed with them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+from pathlib import Path
+import random
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from typing import Any
+
+from hydroservo_ros import topics
+import numpy as np
+
+#: Node process name -> module of its console script.
+MODULES = {'recorder': 'recorder', 'plant_sim': 'plant_sim', 'reference': 'reference',
+           'linear_controller': 'linear_controller', 'smc_controller': 'smc_controller'}
+NS = 1_000_000_000
+CLK_TCK = os.sysconf('SC_CLK_TCK') if hasattr(os, 'sysconf') else 100
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Declare the options of ``bench --ros`` (next to those of ``bench``)."""
+    parser.add_argument('--ros', action='store_true',
+                        help='measure the real-time ROS graph instead (needs rclpy)')
+    parser.add_argument('--executors', default='events,single',
+                        help='--ros: executors to run, comma separated (events, single)')
+    parser.add_argument('--node-controller', choices=('smc', 'linear'), default='smc',
+                        help='--ros: controller node (its shipped parameter file)')
+    parser.add_argument('--config-dir', type=Path, default=None,
+                        help='--ros: directory of the parameter files (default: the shipped '
+                             'config/)')
+
+
+def _env() -> dict[str, str]:
+    env = dict(os.environ)
+    env.setdefault('FASTDDS_BUILTIN_TRANSPORTS', 'SHM')
+    env.update(ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
+               ROS_DOMAIN_ID=str(random.SystemRandom().randint(101, 232)),
+               PYTHONUNBUFFERED='1', RCUTILS_COLORIZED_OUTPUT='0')
+    env.pop('ROS_LOCALHOST_ONLY', None)
+    return env
+
+
+class _Process:
+    """One node process with its log file."""
+
+    def __init__(self, name: str, args: list[str], log: Path, env: dict[str, str]) -> None:
+        self.name = name
+        self.log = log
+        self._file = open(log, 'wb')
+        self.proc = subprocess.Popen(
+            [sys.executable, '-m', f'hydroservo_ros.nodes.{MODULES[name]}', *args],
+            stdin=subprocess.DEVNULL, stdout=self._file, stderr=subprocess.STDOUT, env=env,
+            start_new_session=True)
+
+    def output(self) -> str:
+        return self.log.read_text(errors='replace')
+
+    def cpu_s(self) -> float:
+        """User + system CPU time of the process so far [s] (Linux /proc)."""
+        fields = Path(f'/proc/{self.proc.pid}/stat').read_text().rsplit(')', 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / CLK_TCK
+
+    def stop(self, timeout: float = 30.0) -> int:
+        if self.proc.poll() is None:
+            os.killpg(self.proc.pid, signal.SIGINT)
+        try:
+            code = self.proc.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            os.killpg(self.proc.pid, signal.SIGKILL)
+            code = self.proc.wait()
+        self._file.close()
+        return code
+
+
+def _wait_for(proc: _Process, text: str, timeout: float) -> None:
+    end = time.monotonic() + timeout
+    while text not in proc.output():
+        if proc.proc.poll() is not None or time.monotonic() > end:
+            raise RuntimeError(f'{proc.name}: no {text!r} within {timeout:g} s (exit code '
+                               f'{proc.proc.poll()}); log {proc.log}:\n{proc.output()[-2000:]}')
+        time.sleep(0.1)
+
+
+def run_graph(config: Path, controller: str, executor: str, duration: float,
+              work: Path) -> dict[str, Any]:
+    """Run the graph once; return the bag path, CPU per node and the exit codes."""
+    env = _env()
+    work.mkdir(parents=True, exist_ok=True)
+    bag = work / 'bag'
+    node = f'{controller}_controller'
+    files = {'recorder': ['recorder.yaml'], 'plant_sim': ['bench.yaml', 'plant_sim.yaml'],
+             node: [f'{node}.yaml'], 'reference': ['reference.yaml']}
+
+    def start(name: str, *extra: str) -> _Process:
+        args = ['--ros-args']
+        for f in files[name]:
+            args += ['--params-file', str(config / f)]
+        args += ['-p', f'executor:={executor}', *extra]
+        return _Process(name, args, work / f'{name}.log', env)
+
+    procs: dict[str, _Process] = {}
+    try:
+        procs['recorder'] = start('recorder', '-p', f'output:={bag}')
+        _wait_for(procs['recorder'], 'recording', 120.0)
+        procs['plant_sim'] = start('plant_sim')
+        procs[node] = start(node)
+        _wait_for(procs[node], 'controller on axis', 120.0)
+        procs['reference'] = start('reference')
+        _wait_for(procs[node], 'control resumed', 120.0)
+        cpu0 = {name: p.cpu_s() for name, p in procs.items()}
+        t0 = time.monotonic()
+        time.sleep(duration + 1.0)
+        wall = time.monotonic() - t0
+        cpu = {name: 100.0 * (p.cpu_s() - cpu0[name]) / wall for name, p in procs.items()}
+    finally:
+        codes = {}
+        for name in ('reference', node, 'plant_sim', 'recorder'):
+            if name in procs:
+                codes[name] = procs[name].stop()
+    return {'bag': bag, 'cpu_percent': cpu, 'exit_codes': codes,
+            'controller_log': procs[node].output()}
+
+
+def _quantiles_ms(values: np.ndarray) -> dict[str, float]:
+    if values.size == 0:
+        return {'p50': float('nan'), 'p99': float('nan'), 'max': float('nan')}
+    return {'p50': float(np.percentile(values, 50)) * 1e-6,
+            'p99': float(np.percentile(values, 99)) * 1e-6,
+            'max': float(values.max()) * 1e-6}
+
+
+def _bag_rows(reader: Any, topic: str, stamped: bool = True) -> np.ndarray:
+    """Return (header stamp, receive time) [ns] of ``topic``'s messages (stamp 0 if none)."""
+    conns = [c for c in reader.connections if c.topic == topic]
+    rows = []
+    for conn, t, raw in reader.messages(connections=conns):
+        stamp = 0
+        if stamped:
+            s = reader.deserialize(raw, conn.msgtype).header.stamp
+            stamp = s.sec * NS + s.nanosec
+        rows.append((stamp, t))
+    return np.asarray(rows, dtype=np.int64).reshape(-1, 2)
+
+
+def _diagnostic_values(reader: Any, name: str) -> list[dict[str, str]]:
+    """Return the key/values of every /diagnostics status called ``name``, in order."""
+    conns = [c for c in reader.connections if c.topic == topics.DIAGNOSTICS]
+    out = []
+    for conn, _, raw in reader.messages(connections=conns):
+        for status in reader.deserialize(raw, conn.msgtype).status:
+            if status.name == name:
+                out.append({kv.key: kv.value for kv in status.values})
+    return out
+
+
+def analyze(bag: Path, axis: str, period: float, duration: float,
+            controller_node: str = 'smc_controller') -> dict[str, Any]:
+    """Return the timing figures of a recorded run over ``duration`` s from the first reference.
+
+    Args:
+        bag: The recorder's bag.
+        axis: The controlled axis.
+        period: plant_sim's sample period [s].
+        duration: Length of the window [s].
+        controller_node: Name of the controller node (its /diagnostics status).
+    """
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import get_typestore, Stores
+    with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
+        ref = _bag_rows(reader, topics.reference(axis))
+        pos = _bag_rows(reader, topics.position(axis))
+        cmd = _bag_rows(reader, topics.valve_cmd(axis), stamped=False)
+        plant = _diagnostic_values(reader, 'plant_sim: simulation')
+        own = _diagnostic_values(reader, f'{controller_node}: {axis}')
+    if not ref.size or not pos.size:
+        raise RuntimeError(f'{bag}: no reference or position samples recorded')
+    start = ref[0, 0]
+    pos = pos[(pos[:, 0] >= start) & (pos[:, 0] <= start + int(duration * NS))]
+    pos = pos[np.argsort(pos[:, 1])]
+    cmd = cmd[(cmd[:, 1] >= pos[0, 1]) & (cmd[:, 1] <= pos[-1, 1])]
+    # Latency: each command against the newest sample received before it.
+    index = np.searchsorted(pos[:, 1], cmd[:, 1], side='right') - 1
+    latency = cmd[index >= 0, 1] - pos[index[index >= 0], 0]
+    grid = int(round(duration / period))
+    rates = [float(v['achieved_rate_hz']) for v in plant if 'achieved_rate_hz' in v]
+    return {
+        'position': {
+            'recorded': int(pos.shape[0]), 'grid': grid,
+            'recorded_of_grid': pos.shape[0] / grid,
+            'rate_hz': pos.shape[0] / duration,
+            'interval_from_stamps_ms': _quantiles_ms(np.diff(np.sort(pos[:, 0]))),
+            'interval_from_receive_ms': _quantiles_ms(np.diff(pos[:, 1]))},
+        'commands': {'recorded': int(cmd.shape[0]),
+                     'per_position_sample': cmd.shape[0] / max(1, pos.shape[0])},
+        'sensor_to_command_ms': _quantiles_ms(latency),
+        'controller_delay_p95_ms_median': (
+            float(np.nanmedian([float(v['delay_p95_ms']) for v in own]))
+            if any('delay_p95_ms' in v for v in own) else None),
+        'plant_sim': {'achieved_rate_hz_median': float(np.median(rates)) if rates else None,
+                      'late_ticks_total': int(plant[-1]['late_ticks_total']) if plant else None},
+    }
+
+
+def tracking(bag: Path, config: Path, controller: str, axis: str, period: float,
+             duration: float) -> dict[str, float]:
+    """Max |e| of the run's window and of the offline lockstep run of the configuration."""
+    from hydroservo_ros.analysis.metrics import axis_metrics
+    from hydroservo_ros.control.registry import make_controller
+    from hydroservo_ros.experiment.bag import read_bag
+    from hydroservo_ros.experiment.profiles import ProfileParams
+    from hydroservo_ros.experiment.runner import run_axis
+    from hydroservo_ros.model.parameters import load_bench
+    from hydroservo_ros.params import from_mapping, read_ros_params
+    record = read_bag(bag)
+    rec = record.axes[axis]
+    finite = np.flatnonzero(np.isfinite(rec.reference_position))
+    t_ref = float(rec.t[finite[0]])
+    shifted = dataclasses.replace(rec, t=np.asarray(rec.t) - t_ref)
+    skip = 0.2                                  # the controller's recovery after the start
+    graph = axis_metrics(shifted, skip, t_end=duration)['max_abs_error_m']
+    bench = load_bench(config / 'bench.yaml')
+    profile = from_mapping(ProfileParams, read_ros_params(config / 'reference.yaml',
+                                                          'reference').get('profile', {}))
+    law = make_controller(rec.controller, bench, axis,
+                          config / f'{controller}_controller.yaml', period)
+    offline = axis_metrics(run_axis(bench, axis, law, profile, duration, period),
+                           skip)['max_abs_error_m']
+    return {'controller': rec.controller, 'max_abs_error_mm': graph * 1e3,
+            'lockstep_max_abs_error_mm': offline * 1e3, 'ratio_to_lockstep': graph / offline}
+
+
+def ros_benchmark(args: argparse.Namespace) -> dict[str, Any]:
+    """Run the graph with each executor; return the figures (module docstring)."""
+    from hydroservo_ros.model.parameters import default_config_path, load_bench
+    config = args.config_dir or default_config_path().parent
+    period = 1.0 / load_bench(config / 'bench.yaml').simulation.sensor_rate
+    axis = 'compression'
+    load_before = os.getloadavg()[0]
+    runs = []
+    with tempfile.TemporaryDirectory(prefix='hydroservo_bench_ros_') as tmp:
+        for executor in [e.strip() for e in args.executors.split(',') if e.strip()]:
+            work = Path(tmp) / executor
+            run = run_graph(config, args.node_controller, executor, args.duration, work)
+            log = run['controller_log']
+            result = {'executor': executor, 'cpu_percent': run['cpu_percent'],
+                      'cpu_percent_total': sum(run['cpu_percent'].values()),
+                      'exit_codes': run['exit_codes'],
+                      **analyze(run['bag'], axis, period, args.duration,
+                                f'{args.node_controller}_controller'),
+                      'controller': {'timing_neutral_lines': log.count('neutral command: timing'),
+                                     'neutral_lines': log.count('neutral command:')},
+                      'tracking': tracking(run['bag'], config, args.node_controller, axis,
+                                           period, args.duration)}
+            runs.append(result)
+    return {'benchmark': 'real-time ROS graph: recorder, plant_sim, '
+                         f'{args.node_controller}_controller, reference (sine)',
+            'axis': axis, 'duration_s': args.duration, 'sample_period_s': period,
+            'cpu_count': os.cpu_count(), 'load_average_1min_before': load_before,
+            'load_average_1min_after': os.getloadavg()[0], 'runs': runs}
+
+
+def run(args: argparse.Namespace) -> int:
+    """Print the JSON of :func:`ros_benchmark`; exit code 2 when the graph did not start."""
+    try:
+        print(json.dumps(ros_benchmark(args), indent=2))
+    except RuntimeError as exc:
+        print(f'bench --ros: {exc}', file=sys.stderr)
+        return 2
+    return 0

@@ -1,0 +1,72 @@
+# Copyright 2026 hydroservo_ros contributors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""``bench --ros``: its bag analysis on a lockstep bag, and one short run on real ROS."""
+
+import json
+import subprocess
+import sys
+
+from hydroservo_ros.control.registry import make_controller
+from hydroservo_ros.experiment.bag import write_bag
+from hydroservo_ros.experiment.profiles import ProfileParams
+from hydroservo_ros.experiment.ros_benchmark import analyze
+from hydroservo_ros.experiment.runner import run_experiment
+from hydroservo_ros.model.parameters import load_bench
+import pytest
+
+PERIOD = 1e-3
+
+
+def test_analysis_of_a_lockstep_bag_sees_a_perfect_loop(tmp_path):
+    # experiment's bag: a sample every 1 ms (stamps and bag times), one command per sample
+    # at the sample's time, the reference from t = 0.
+    bench = load_bench()
+    law = make_controller('smc_ff_sigmoid', bench, 'compression', None, PERIOD)
+    record = run_experiment(bench, {'compression': law}, ProfileParams(kind='sine'), 2.0,
+                            PERIOD)
+    figures = analyze(write_bag(record, tmp_path / 'run'), 'compression', PERIOD, 1.5)
+    position = figures['position']
+    assert position['grid'] == 1500
+    assert position['recorded'] in (1500, 1501)          # both window ends included
+    assert position['interval_from_stamps_ms'] == pytest.approx(
+        {'p50': 1.0, 'p99': 1.0, 'max': 1.0}, abs=1e-6)
+    assert position['interval_from_receive_ms']['max'] == pytest.approx(1.0, abs=1e-6)
+    assert figures['commands']['per_position_sample'] == pytest.approx(1.0, abs=2e-3)
+    # a command stamped at its sample's time: no latency
+    assert figures['sensor_to_command_ms']['p99'] == pytest.approx(0.0, abs=1e-6)
+    assert figures['plant_sim']['achieved_rate_hz_median'] is None   # not a plant_sim bag
+
+
+def test_bench_ros_runs_the_graph_and_prints_its_figures():
+    pytest.importorskip('rclpy')
+    result = subprocess.run(
+        [sys.executable, '-m', 'hydroservo_ros', 'bench', '--ros', '--duration', '3',
+         '--executors', 'events'], capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr[-3000:]
+    out = json.loads(result.stdout)
+    (run,) = out['runs']
+    assert run['executor'] == 'events'
+    assert run['exit_codes'] == dict.fromkeys(run['exit_codes'], 0)
+    assert set(run['cpu_percent']) == {'recorder', 'plant_sim', 'smc_controller', 'reference'}
+    assert all(0.0 < cpu < 200.0 for cpu in run['cpu_percent'].values()), run['cpu_percent']
+    assert run['position']['grid'] == 3000 and run['position']['recorded'] > 100
+    assert run['position']['interval_from_stamps_ms']['p50'] >= 1.0 - 1e-9   # plant's grid
+    assert run['commands']['recorded'] > 100
+    assert run['sensor_to_command_ms']['p50'] > 0.0
+    assert run['plant_sim']['achieved_rate_hz_median'] > 0.0
+    tracking = run['tracking']
+    assert tracking['controller'] == 'smc_ff_sigmoid'
+    assert 1.0 < tracking['lockstep_max_abs_error_mm'] < 10.0
+    assert tracking['max_abs_error_mm'] > 0.0
