@@ -44,8 +44,8 @@ def test_analysis_of_a_lockstep_bag_sees_a_perfect_loop(tmp_path):
         {'p50': 1.0, 'p99': 1.0, 'max': 1.0}, abs=1e-6)
     assert position['interval_from_receive_ms']['max'] == pytest.approx(1.0, abs=1e-6)
     assert figures['commands']['per_position_sample'] == pytest.approx(1.0, abs=2e-3)
-    # a command stamped at its sample's time: no latency
-    assert figures['sensor_to_command_ms']['p99'] == pytest.approx(0.0, abs=1e-6)
+    # no controller /diagnostics in an experiment bag: no delay figures
+    assert figures['sensor_to_command_ms']['windows'] == 0
     assert figures['plant_sim']['achieved_rate_hz_median'] is None   # not a plant_sim bag
 
 
@@ -64,7 +64,8 @@ def test_bench_ros_runs_the_graph_and_prints_its_figures():
     assert run['position']['grid'] == 3000 and run['position']['recorded'] > 100
     assert run['position']['interval_from_stamps_ms']['p50'] >= 1.0 - 1e-9   # plant's grid
     assert run['commands']['recorded'] > 100
-    assert run['sensor_to_command_ms']['p50'] > 0.0
+    delays = run['sensor_to_command_ms']
+    assert delays['windows'] == 0 or 0.0 < delays['p50_median'] <= delays['p95_max'], delays
     assert run['plant_sim']['achieved_rate_hz_median'] > 0.0
     tracking = run['tracking']
     assert tracking['controller'] == 'smc_ff_sigmoid'

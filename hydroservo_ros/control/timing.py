@@ -148,11 +148,12 @@ class TimingMonitor:
             self._long_delays += 1
 
     def figures(self) -> dict[str, float]:
-        """Return the window's p95 interval, largest interval and p95 delay [s] (NaN: none)."""
+        """Return the window's p95 and largest interval, p50 and p95 delay [s] (NaN: none)."""
         nan = math.nan
         return {'interval_p95': self._p95(self._intervals) if self._intervals else nan,
                 'interval_max': (max(i for _, i in self._intervals) * 1e-9
                                  if self._intervals else nan),
+                'delay_p50': self._quantile(self._delays, 0.5) if self._delays else nan,
                 'delay_p95': self._p95(self._delays) if self._delays else nan}
 
     def _trip(self, reason: Callable[[], str]) -> None:
@@ -178,7 +179,12 @@ class TimingMonitor:
                 and not self._long_delays:
             self._ok_since = t_ns
 
+    @classmethod
+    def _p95(cls, values: deque[tuple[int, int]]) -> float:
+        return cls._quantile(values, 0.95)
+
     @staticmethod
-    def _p95(values: deque[tuple[int, int]]) -> float:
+    def _quantile(values: deque[tuple[int, int]], q: float) -> float:
+        """Return the ``q`` quantile (nearest rank) of the values [s]."""
         ordered = sorted(v for _, v in values)
-        return ordered[min(len(ordered) - 1, int(math.ceil(0.95 * len(ordered))) - 1)] * 1e-9
+        return ordered[max(0, min(len(ordered) - 1, int(math.ceil(q * len(ordered))) - 1))] * 1e-9

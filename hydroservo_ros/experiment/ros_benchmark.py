@@ -22,11 +22,13 @@ run, from the recorder's bag and /proc:
 
 - ``position``: samples recorded in the window against plant_sim's grid (duration / period;
   a sample plant_sim skipped after a late tick counts as missing), their rate, and the
-  sample interval p50/p99/max from the header stamps and from the receive times;
+  sample interval p50/p99/max from the header stamps and from the recorder's receive times;
 - ``commands``: valve commands recorded, per position sample;
-- ``sensor_to_command_ms``: for each command, its receive time minus the stamp of the newest
-  position sample received before it (both times taken by the recorder), p50/p99; and the
-  controller's own figure (its timing monitor's ``delay_p95_ms`` on /diagnostics);
+- ``sensor_to_command_ms``: the controller's own measure (command time minus the sample's
+  stamp; its timing monitor's p50 and p95 over each /diagnostics window of ``timing_window``
+  periods): the median over the windows of each, the largest p95, the windows with a
+  computed command (a window in which the controller stayed neutral has none). Receive
+  times at the recorder are no measure of it: a recorder that lags stamps its backlog late;
 - ``cpu_percent``: per node process, user + system time over the window (100 = one core);
 - ``plant_sim``: its achieved rate and late ticks (its /diagnostics);
 - ``controller``: its timing-monitor trips and the neutral episodes it logged;
@@ -154,7 +156,9 @@ def run_graph(config: Path, controller: str, executor: str, duration: float,
         procs[node] = start(node)
         _wait_for(procs[node], 'controller on axis', 120.0)
         procs['reference'] = start('reference')
-        _wait_for(procs[node], 'control resumed', 120.0)
+        # Not the controller's "control resumed": where the graph cannot keep its rate the
+        # timing monitor may hold the controller neutral from the start.
+        _wait_for(procs['reference'], 'profile time starts', 120.0)
         cpu0 = {name: p.cpu_s() for name, p in procs.items()}
         t0 = time.monotonic()
         time.sleep(duration + 1.0)
@@ -201,6 +205,18 @@ def _diagnostic_values(reader: Any, name: str) -> list[dict[str, str]]:
     return out
 
 
+def _delays(statuses: list[dict[str, str]]) -> dict[str, float | None]:
+    """Sensor-to-command delay from the controller's own windows (its timing monitor)."""
+    def column(key: str) -> np.ndarray:
+        values = np.asarray([float(v[key]) for v in statuses if key in v], dtype=float)
+        return values[np.isfinite(values)]
+    p50, p95 = column('delay_p50_ms'), column('delay_p95_ms')
+    if not p95.size:
+        return {'p50_median': None, 'p95_median': None, 'p95_max': None, 'windows': 0}
+    return {'p50_median': float(np.median(p50)), 'p95_median': float(np.median(p95)),
+            'p95_max': float(p95.max()), 'windows': int(p95.size)}
+
+
 def analyze(bag: Path, axis: str, period: float, duration: float,
             controller_node: str = 'smc_controller') -> dict[str, Any]:
     """Return the timing figures of a recorded run over ``duration`` s from the first reference.
@@ -226,9 +242,6 @@ def analyze(bag: Path, axis: str, period: float, duration: float,
     pos = pos[(pos[:, 0] >= start) & (pos[:, 0] <= start + int(duration * NS))]
     pos = pos[np.argsort(pos[:, 1])]
     cmd = cmd[(cmd[:, 1] >= pos[0, 1]) & (cmd[:, 1] <= pos[-1, 1])]
-    # Latency: each command against the newest sample received before it.
-    index = np.searchsorted(pos[:, 1], cmd[:, 1], side='right') - 1
-    latency = cmd[index >= 0, 1] - pos[index[index >= 0], 0]
     grid = int(round(duration / period))
     rates = [float(v['achieved_rate_hz']) for v in plant if 'achieved_rate_hz' in v]
     return {
@@ -240,10 +253,7 @@ def analyze(bag: Path, axis: str, period: float, duration: float,
             'interval_from_receive_ms': _quantiles_ms(np.diff(pos[:, 1]))},
         'commands': {'recorded': int(cmd.shape[0]),
                      'per_position_sample': cmd.shape[0] / max(1, pos.shape[0])},
-        'sensor_to_command_ms': _quantiles_ms(latency),
-        'controller_delay_p95_ms_median': (
-            float(np.nanmedian([float(v['delay_p95_ms']) for v in own]))
-            if any('delay_p95_ms' in v for v in own) else None),
+        'sensor_to_command_ms': _delays(own),
         'plant_sim': {'achieved_rate_hz_median': float(np.median(rates)) if rates else None,
                       'late_ticks_total': int(plant[-1]['late_ticks_total']) if plant else None},
     }

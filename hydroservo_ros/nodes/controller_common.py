@@ -387,6 +387,7 @@ class ControllerNode(BenchNode):
                        'timing_trips': str(self._timing.trips),
                        'interval_p95_ms': f'{figures["interval_p95"] * 1e3:.3f}',
                        'interval_max_ms': f'{figures["interval_max"] * 1e3:.3f}',
+                       'delay_p50_ms': f'{figures["delay_p50"] * 1e3:.3f}',
                        'delay_p95_ms': f'{figures["delay_p95"] * 1e3:.3f}'})
         self._diagnostics.publish([messages.DiagnosticStatusData(
             level=level, name=f'{self.get_name()}: {self.axis}', message=message,
