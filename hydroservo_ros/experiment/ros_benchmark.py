@@ -75,6 +75,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='--ros: executors to run, comma separated (events, single)')
     parser.add_argument('--node-controller', choices=('smc', 'linear'), default='smc',
                         help='--ros: controller node (its shipped parameter file)')
+    parser.add_argument('--keep', type=Path, default=None, metavar='DIR',
+                        help="--ros: keep each run's bag and node logs in DIR/<executor> "
+                             '(default: a temporary directory, removed)')
     parser.add_argument('--config-dir', type=Path, default=None,
                         help='--ros: directory of the parameter files (default: the shipped '
                              'config/)')
@@ -283,7 +286,10 @@ def tracking(bag: Path, config: Path, controller: str, axis: str, period: float,
                           config / f'{controller}_controller.yaml', period)
     offline = axis_metrics(run_axis(bench, axis, law, profile, duration, period),
                            skip)['max_abs_error_m']
+    window = (shifted.t >= 0.0) & (shifted.t <= duration)
     return {'controller': rec.controller, 'max_abs_error_mm': graph * 1e3,
+            'position_min_m': float(np.min(rec.position[window])),
+            'position_max_m': float(np.max(rec.position[window])),
             'lockstep_max_abs_error_mm': offline * 1e3, 'ratio_to_lockstep': graph / offline}
 
 
@@ -297,7 +303,9 @@ def ros_benchmark(args: argparse.Namespace) -> dict[str, Any]:
     runs = []
     with tempfile.TemporaryDirectory(prefix='hydroservo_bench_ros_') as tmp:
         for executor in [e.strip() for e in args.executors.split(',') if e.strip()]:
-            work = Path(tmp) / executor
+            work = (args.keep or Path(tmp)) / executor
+            if (work / 'bag').exists():
+                raise RuntimeError(f'{work / "bag"} exists: choose another --keep directory')
             run = run_graph(config, args.node_controller, executor, args.duration, work)
             log = run['controller_log']
             result = {'executor': executor, 'cpu_percent': run['cpu_percent'],
