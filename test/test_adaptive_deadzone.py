@@ -16,8 +16,9 @@
 
 import dataclasses
 
-from hydroservo_ros.control import linear
-from hydroservo_ros.control.catalog import linear_params
+from hydroservo_ros.analysis.metrics import axis_metrics
+from hydroservo_ros.control import linear, smc
+from hydroservo_ros.control.catalog import linear_params, smc_params
 from hydroservo_ros.control.registry import make_controller
 from hydroservo_ros.experiment import sweep
 from hydroservo_ros.experiment.compare import paper_profiles
@@ -25,6 +26,7 @@ from hydroservo_ros.experiment.profiles import ProfileParams
 from hydroservo_ros.experiment.runner import run_axis
 from hydroservo_ros.experiment.uncertainty import DEFAULT_UNCERTAINTY, generate, parse_specs
 from hydroservo_ros.model.parameters import BenchParams
+from hydroservo_ros.model.valve import opening
 from hydroservo_ros.params import ParameterError
 import pytest
 
@@ -111,3 +113,64 @@ def test_super_twisting_meets_all_three_columns_where_the_paper_laws_do_not():
         assert not all(ok[n]), (n, ok)
     st_sine = worst(sine, 'smc_st', 'max_abs_error_m')
     assert st_sine < 0.5 * worst(sine, 'smc_ff', 'max_abs_error_m')
+
+
+@pytest.mark.parametrize('true_pos, true_neg', [(0.23, -0.25), (0.27, -0.20)])
+@pytest.mark.parametrize('start', ['below', 'above'])
+def test_smc_estimate_converges_and_ks_follows_it(true_pos, true_neg, start):
+    # The sliding-mode law with deadzone: adaptive (smc_ff_sigmoid_adaptive): the same
+    # estimator, fed by the SMC's command and its own velocity estimate.
+    bench = bench_with_deadzone(true_pos, true_neg)
+    guess = (0.10, -0.10) if start == 'below' else (0.38, -0.38)
+    params = dataclasses.replace(smc_params(None, 'sigmoid'), deadzone='adaptive',
+                                 deadzone_pos=guess[0], deadzone_neg=guess[1])
+    ctrl = smc.SmcController(params)
+    assert ctrl.name == 'smc_ff_sigmoid_adaptive'
+    run_axis(bench, 'compression', ctrl, paper_profiles(bench)['trapezoid'].profile, 20.0)
+    pos, neg = ctrl.deadzone_estimates()
+    if start == 'below':
+        assert abs(pos - true_pos) < 0.025 and abs(neg - true_neg) < 0.03, (pos, neg)
+        assert pos <= true_pos + 0.005 and neg >= true_neg - 0.005
+    else:
+        assert abs(pos - true_pos) < 0.5 * abs(guess[0] - true_pos), (pos, neg)
+        assert abs(neg - true_neg) < 0.5 * abs(guess[1] - true_neg), (pos, neg)
+        assert pos >= true_pos - 0.005 and neg <= true_neg + 0.005
+    # (33) on the estimates, with the margin: ks in use = max(ks, 1.1 max |f(dz^)|).
+    expected = max(params.ks, (1.0 + params.deadzone_margin) * max(opening(pos), opening(neg)))
+    assert ctrl.switching_gain() == pytest.approx(expected, rel=1e-12)
+
+
+def test_smc_adaptive_holds_a_step_where_condition_33_fails_for_the_fixed_gain():
+    # Dead zone +-0.30: f(0.30) = 0.0903 > ks = 0.067, so (33) fails and the fixed-gain law
+    # stops short (steady |e| 1.3 mm); the adaptive one raises ks past f(dz^) and halves it.
+    bench = bench_with_deadzone(0.30, -0.30)
+    step = paper_profiles(bench)['step'].profile
+    steady = {}
+    for mode in ('fixed', 'adaptive'):
+        ctrl = smc.SmcController(dataclasses.replace(smc_params(None, 'sigmoid'),
+                                                     deadzone=mode))
+        # One trapezoid first: the estimator learns the edges, then the step is judged.
+        run_axis(bench, 'compression', ctrl, paper_profiles(bench)['trapezoid'].profile, 20.0)
+        ctrl.keep_deadzone = True
+        ctrl.reset()
+        rec = run_axis(bench, 'compression', ctrl, step, 20.0)
+        steady[mode] = axis_metrics(rec, 0.0)['steady_state_error_m']
+    assert opening(0.30) > smc_params(None).ks
+    assert steady['adaptive'] < 0.6 * steady['fixed'], steady
+
+
+def test_smc_adaptive_validation_and_catalog():
+    with pytest.raises(ParameterError, match='super_twisting'):
+        dataclasses.replace(smc_params(None), variant='super_twisting',
+                            deadzone='adaptive').validate('')
+    with pytest.raises(ParameterError, match='deadzone_max'):
+        dataclasses.replace(smc_params(None), deadzone='adaptive',
+                            deadzone_max=0.2).validate('')
+    for name in ('smc_adaptive', 'smc_ff_adaptive', 'smc_ff_sigmoid_adaptive'):
+        ctrl = make_controller(name, BENCH, 'compression')
+        assert ctrl.name == name and ctrl.config.deadzone == 'adaptive'
+    # The fixed names stay fixed whatever the file says, and their ks is the configured one.
+    fixed = make_controller('smc_ff_sigmoid', BENCH, 'compression')
+    assert fixed.config.deadzone == 'fixed' and fixed.switching_gain() == fixed.config.ks
+    # A fixed law's state carries no estimate: the same commands as before the feature.
+    assert fixed.diagnostic_values()['deadzone_mode'] == 'fixed'

@@ -12,7 +12,7 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""Controllers for the registry: linear(_adaptive), smc, smc_ff, smc_ff_sigmoid, smc_st.
+"""Controllers for the registry: linear, smc, smc_ff, smc_ff_sigmoid (each _adaptive), smc_st.
 
 Each factory loads the law's parameters from a ROS parameter file (the shipped
 config/linear_controller.yaml or config/smc_controller.yaml unless another path is given); the
@@ -93,10 +93,14 @@ def _linear_adaptive(bench: BenchParams, axis: str, path: Path | None,
     return linear.LinearController(params, period)
 
 
-def _smc_factory(name: str) -> Any:
+def _smc_factory(name: str, adaptive: bool = False) -> Any:
+    """Factory of catalog entry ``name`` (its variant; the dead zone adaptive or fixed)."""
     def factory(bench: BenchParams, axis: str, path: Path | None,
                 period: float) -> smc.SmcController:
-        return smc.SmcController(smc_params(path, SMC_VARIANTS[name]), period)
+        params = dataclasses.replace(smc_params(path, SMC_VARIANTS[name]),
+                                     deadzone='adaptive' if adaptive else 'fixed')
+        params.validate('')
+        return smc.SmcController(params, period)
     return factory
 
 
@@ -116,4 +120,9 @@ def entries() -> list[ControllerEntry]:
         ControllerEntry('smc_st', 'super-twisting (second-order) sliding mode with the '
                         'feed-forward of eqs (39)-(40), implicit discretization',
                         _smc_factory('smc_st'), SMC_CONFIG),
+    ] + [
+        ControllerEntry(f'{name}{smc.ADAPTIVE_SUFFIX}',
+                        f'{name} with ks following the adaptive dead-zone estimate, (33) '
+                        '(section 6, ref. [23])', _smc_factory(name, adaptive=True), SMC_CONFIG)
+        for name in ('smc', 'smc_ff', 'smc_ff_sigmoid')
     ]

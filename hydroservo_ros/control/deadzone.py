@@ -41,7 +41,70 @@ laws raise ks to keep condition (33) with a margin over the estimate.
 
 from __future__ import annotations
 
+from typing import Any
+
 from hydroservo_ros.model._jit import njit
+from hydroservo_ros.params import param
+
+#: Values of a law's ``deadzone`` parameter.
+DEADZONE_MODES = ('fixed', 'adaptive')
+
+
+# The parameters of the estimator, declared once for every law that uses it (a dataclass
+# field must be a new object in each class: these return one).
+def mode_param(use: str) -> Any:
+    """Return the ``deadzone`` field: fixed, or adaptive (this module); ``use``: its effect."""
+    return param('fixed', '-', 'paper section 6 (ref. [23]); control/deadzone.py',
+                 f'fixed: {use} the configured deadzone_pos/neg; adaptive: start there and '
+                 'track the edges on line (control/deadzone.py)', choices=DEADZONE_MODES)
+
+
+def rate_param() -> Any:
+    """Return the ``deadzone_adaptation_rate`` field."""
+    return param(20.0, '1/s', 'assumed (docs/controllers.md, adaptive dead zone)',
+                 'rate at which an estimate moves towards the command when the evidence holds',
+                 low=0.0, high=1.0e3)
+
+
+def hold_param() -> Any:
+    """Return the ``deadzone_hold_time`` field."""
+    return param(0.03, 's', 'assumed (a few pressure-transient times 1/omega, '
+                 'docs/controllers.md)',
+                 'the evidence on an edge must persist this long before the estimate moves',
+                 low=0.0, high=1.0)
+
+
+def still_param() -> Any:
+    """Return the ``deadzone_still_speed`` field."""
+    return param(1.0e-3, 'm/s', 'assumed (above the leakage creep of the nominal bench)',
+                 'the load counts as at rest below this speed', low=0.0, high=0.1)
+
+
+def move_param() -> Any:
+    """Return the ``deadzone_move_speed`` field."""
+    return param(3.0e-3, 'm/s', 'assumed (below the slowest valve-driven speed, about 5 mm/s)',
+                 'the load counts as moving above this speed', low=0.0, high=0.1)
+
+
+def max_param() -> Any:
+    """Return the ``deadzone_max`` field."""
+    return param(0.5, '', 'assumed (bound of the projection)',
+                 'the estimates stay in [0, deadzone_max] and [-deadzone_max, 0]',
+                 low=0.0, high=0.9)
+
+
+def check_bounds(prefix: str, mode: str, pos: float, neg: float, dz_max: float,
+                 command_limit: float) -> None:
+    """Check that ``deadzone_max`` bounds the initial estimates, below the command limit.
+
+    Raises:
+        ParameterError: naming the parameters and their values.
+    """
+    from hydroservo_ros.params import ParameterError
+    if mode == 'adaptive' and (dz_max >= command_limit or pos > dz_max or -neg > dz_max):
+        raise ParameterError(f'parameter {prefix}deadzone_max = {dz_max!r} must bound the '
+                             f'initial estimates {pos!r}/{neg!r} and lie below '
+                             f'{prefix}command_limit')
 
 
 @njit

@@ -48,6 +48,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from hydroservo_ros.control import deadzone as dz
 from hydroservo_ros.control import kinds as K
 from hydroservo_ros.control.base import KernelController
 from hydroservo_ros.control.deadzone import track_edges
@@ -58,7 +59,6 @@ import numpy as np
 
 NODE_NAME = 'linear_controller'
 
-DEADZONE_MODES = ('fixed', 'adaptive')
 
 # Parameter vector of the law.
 (P_KP, P_KV, P_TI, P_ETA, P_TAU_V, P_TAU_FF, P_FF_GAIN, P_DZ_POS, P_DZ_NEG, P_U_MAX,
@@ -107,27 +107,12 @@ class LinearParams:
                                 low=-0.9, high=0.0)
     command_limit: float = param(1.0, '', 'paper section 3.2 (admissible range [-1, 1])',
                                  'saturation of the valve command', low=0.1, high=1.0)
-    deadzone: str = param('fixed', '-', 'paper section 6 (ref. [23]); control/deadzone.py',
-                          'fixed: compensate deadzone_pos/neg; adaptive: start there and '
-                          'track the edges on line (control/deadzone.py)',
-                          choices=DEADZONE_MODES)
-    deadzone_adaptation_rate: float = param(
-        20.0, '1/s', 'assumed (docs/controllers.md, adaptive dead zone)',
-        'rate at which an estimate moves towards the command when the evidence holds',
-        low=0.0, high=1.0e3)
-    deadzone_hold_time: float = param(
-        0.03, 's', 'assumed (a few pressure-transient times 1/omega, docs/controllers.md)',
-        'the evidence on an edge must persist this long before the estimate moves',
-        low=0.0, high=1.0)
-    deadzone_still_speed: float = param(
-        1.0e-3, 'm/s', 'assumed (above the leakage creep of the nominal bench)',
-        'the load counts as at rest below this speed', low=0.0, high=0.1)
-    deadzone_move_speed: float = param(
-        3.0e-3, 'm/s', 'assumed (below the slowest valve-driven speed, about 5 mm/s)',
-        'the load counts as moving above this speed', low=0.0, high=0.1)
-    deadzone_max: float = param(0.5, '', 'assumed (bound of the projection)',
-                                'the estimates stay in [0, deadzone_max] and '
-                                '[-deadzone_max, 0]', low=0.0, high=0.9)
+    deadzone: str = dz.mode_param('compensate')
+    deadzone_adaptation_rate: float = dz.rate_param()
+    deadzone_hold_time: float = dz.hold_param()
+    deadzone_still_speed: float = dz.still_param()
+    deadzone_move_speed: float = dz.move_param()
+    deadzone_max: float = dz.max_param()
 
     def validate(self, prefix: str) -> None:
         """Check that the dead-zone estimate leaves room for the PI inside the limit."""
@@ -136,13 +121,8 @@ class LinearParams:
             raise ParameterError(f'parameters {prefix}deadzone_pos/deadzone_neg = '
                                  f'{self.deadzone_pos!r}/{self.deadzone_neg!r} must lie inside '
                                  f'+-{prefix}command_limit = {self.command_limit!r}')
-        if self.deadzone == 'adaptive' and (
-                self.deadzone_max >= self.command_limit
-                or self.deadzone_pos > self.deadzone_max
-                or -self.deadzone_neg > self.deadzone_max):
-            raise ParameterError(f'parameter {prefix}deadzone_max = {self.deadzone_max!r} must '
-                                 f'bound the initial estimates {self.deadzone_pos!r}/'
-                                 f'{self.deadzone_neg!r} and lie below {prefix}command_limit')
+        dz.check_bounds(prefix, self.deadzone, self.deadzone_pos, self.deadzone_neg,
+                        self.deadzone_max, self.command_limit)
 
 
 def pack(params: LinearParams, control_period: float) -> np.ndarray:

@@ -42,12 +42,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 import math
 
+from hydroservo_ros.control import deadzone as dz
 from hydroservo_ros.control import kinds as K
 from hydroservo_ros.control.base import KernelController
+from hydroservo_ros.control.deadzone import track_edges
 from hydroservo_ros.control.filters import derivative_step
 from hydroservo_ros.model._jit import njit
 from hydroservo_ros.model.layout import orifice_gain
-from hydroservo_ros.model.valve import psi
+from hydroservo_ros.model.valve import opening, psi
 from hydroservo_ros.params import param, ParameterError
 import numpy as np
 
@@ -60,20 +62,25 @@ ST_DISCRETIZATIONS = ('explicit', 'implicit', 'semi_implicit')
 # Parameter vector of the law.
 (P_VARIANT, P_H_EXACT, P_KP, P_KS, P_EPS, P_TAU_FF, P_A1, P_A2, P_L1P, P_L1N, P_L2P, P_L2N,
  P_TANK, P_DP_MIN, P_STROKE, P_V10, P_V20, P_U_MAX, P_PERIOD, P_ST_K1, P_ST_K2, P_ST_VMAX,
- P_ST_SCHEME, P_ST_BAND) = range(24)
-PARAM_SIZE = 24
+ P_ST_SCHEME, P_ST_BAND, P_DZ_POS, P_DZ_NEG, P_DZ_ADAPT, P_DZ_RATE, P_DZ_HOLD, P_DZ_STILL,
+ P_DZ_MOVE, P_DZ_MAX, P_DZ_MARGIN, P_TAU_V) = range(34)
+PARAM_SIZE = 34
 
 #: Values of p[P_VARIANT].
 CLASSIC, FEEDFORWARD, SIGMOID, SUPER_TWISTING = 0, 1, 2, 3
 
 # State vector of the law (S_FAULT is kinds.FAULT). S_ST_V: the super-twisting integrator v
-# [nu]; S_ST_DIR: sign of the last flow command (branch of H0/H1 for the implicit step).
-S_FAULT, S_INIT, S_R_PREV, S_V_FF, S_ST_V, S_ST_DIR = range(6)
-STATE_SIZE = 6
+# [nu]; S_ST_DIR: sign of the last flow command (branch of H0/H1 for the implicit step);
+# S_X_PREV, S_V_HAT: the velocity estimate of the adaptive dead zone; S_DZ_*: its estimates.
+(S_FAULT, S_INIT, S_R_PREV, S_V_FF, S_ST_V, S_ST_DIR, S_X_PREV, S_V_HAT, S_DZ_POS, S_DZ_NEG,
+ S_DZ_TIMER, S_DZ_KNOWN) = range(12)
+STATE_SIZE = 12
 
 #: Catalog name of each variant.
 CATALOG_NAMES = {'classic': 'smc', 'feedforward': 'smc_ff', 'sigmoid': 'smc_ff_sigmoid',
                  'super_twisting': 'smc_st'}
+#: Suffix of the catalog name with ``deadzone: adaptive``.
+ADAPTIVE_SUFFIX = '_adaptive'
 
 
 @dataclass(frozen=True)
@@ -151,12 +158,32 @@ class SmcParams:
         'loop); semi_implicit: implicit square-root term, explicit integrator; explicit: '
         'forward Euler (for comparison)',
         choices=ST_DISCRETIZATIONS)
+    deadzone: str = dz.mode_param('keep condition (33) with')
+    deadzone_margin: float = param(
+        0.1, '', 'assumed (docs/controllers.md, adaptive dead zone)',
+        'adaptive: the switching gain in use is max(ks, (1 + margin) max(|f(dz+^)|, '
+        '|f(dz-^)|)), condition (33) on the estimates', low=0.0, high=10.0)
+    velocity_filter_time: float = param(
+        0.01, 's', 'assumed (as the linear cascade)',
+        'adaptive: time constant of the filtered derivative of the position that tells the '
+        'estimator whether the load moves', low=0.0, high=10.0)
+    deadzone_adaptation_rate: float = dz.rate_param()
+    deadzone_hold_time: float = dz.hold_param()
+    deadzone_still_speed: float = dz.still_param()
+    deadzone_move_speed: float = dz.move_param()
+    deadzone_max: float = dz.max_param()
 
     def validate(self, prefix: str) -> None:
-        """Check that the rod annulus is smaller than the piston."""
+        """Check the areas and, with ``deadzone: adaptive``, the estimator's bounds."""
         if self.area_rod >= self.area_bottom:
             raise ParameterError(f'parameter {prefix}area_rod = {self.area_rod!r} must be '
                                  f'smaller than {prefix}area_bottom = {self.area_bottom!r}')
+        if self.deadzone == 'adaptive' and self.variant == 'super_twisting':
+            raise ParameterError(f'parameter {prefix}deadzone = adaptive applies to the '
+                                 'variants with a switching gain ks (classic, feedforward, '
+                                 f'sigmoid), not {prefix}variant = super_twisting')
+        dz.check_bounds(prefix, self.deadzone, self.deadzone_pos, self.deadzone_neg,
+                        self.deadzone_max, self.command_limit)
 
     def orifice_gains(self) -> tuple[float, float, float, float]:
         """lambda1+, lambda1-, lambda2+, lambda2- of eqs (17)-(18) [m^3/s per sqrt(Pa)]."""
@@ -190,6 +217,16 @@ def pack(params: SmcParams, control_period: float) -> np.ndarray:
     p[P_ST_VMAX] = params.st_integrator_limit
     p[P_ST_SCHEME] = ST_DISCRETIZATIONS.index(params.st_discretization)
     p[P_ST_BAND] = params.st_error_band
+    p[P_DZ_POS] = params.deadzone_pos
+    p[P_DZ_NEG] = params.deadzone_neg
+    p[P_DZ_ADAPT] = 1.0 if params.deadzone == 'adaptive' else 0.0
+    p[P_DZ_RATE] = params.deadzone_adaptation_rate
+    p[P_DZ_HOLD] = params.deadzone_hold_time
+    p[P_DZ_STILL] = params.deadzone_still_speed
+    p[P_DZ_MOVE] = params.deadzone_move_speed
+    p[P_DZ_MAX] = params.deadzone_max
+    p[P_DZ_MARGIN] = params.deadzone_margin
+    p[P_TAU_V] = params.velocity_filter_time
     return p
 
 
@@ -317,6 +354,13 @@ def smc_law(p, s, t, meas, ref_pos, ref_vel):
         s[S_V_FF] = 0.0
         s[S_ST_V] = 0.0
         s[S_ST_DIR] = 1.0
+        s[S_X_PREV] = x
+        s[S_V_HAT] = 0.0
+        if s[S_DZ_KNOWN] == 0.0:   # else: estimates kept across a reset (keep_deadzone)
+            s[S_DZ_POS] = p[P_DZ_POS]
+            s[S_DZ_NEG] = p[P_DZ_NEG]
+            s[S_DZ_KNOWN] = 1.0
+        s[S_DZ_TIMER] = 0.0
         s[S_INIT] = 1.0
     v_ff = derivative_step(s[S_V_FF], s[S_R_PREV], ref_pos, p[P_TAU_FF], p[P_PERIOD])
     s[S_V_FF] = v_ff
@@ -330,10 +374,23 @@ def smc_law(p, s, t, meas, ref_pos, ref_vel):
         switch = sigmoid(e, p[P_EPS])
     else:
         switch = sign(e)
-    nu = p[P_KP] * e + p[P_KS] * switch
+    adaptive = p[P_DZ_ADAPT] != 0.0
+    ks = p[P_KS]
+    if adaptive:
+        # Condition (33) on the estimates: ks > max |f(dz^)|, with a margin.
+        edge = max(opening(s[S_DZ_POS]), opening(s[S_DZ_NEG]))
+        ks = max(ks, (1.0 + p[P_DZ_MARGIN]) * edge)
+    nu = p[P_KP] * e + ks * switch
     if variant != CLASSIC:
         nu += h_ratio(p, x, v_ff, meas[1], meas[2], meas[3]) * v_ff
-    return min(max(psi(nu), -u_max), u_max)
+    cmd = min(max(psi(nu), -u_max), u_max)
+    if adaptive:
+        v_hat = derivative_step(s[S_V_HAT], s[S_X_PREV], x, p[P_TAU_V], p[P_PERIOD])
+        s[S_V_HAT] = v_hat
+        s[S_X_PREV] = x
+        track_edges(s, S_DZ_POS, S_DZ_NEG, S_DZ_TIMER, cmd, v_hat, p[P_DZ_RATE], p[P_DZ_HOLD],
+                    p[P_DZ_STILL], p[P_DZ_MOVE], p[P_DZ_MAX], p[P_PERIOD])
+    return cmd
 
 
 @njit
@@ -376,9 +433,40 @@ class SmcController(KernelController):
 
     kind = K.SMC
     name = 'smc'
+    keep_deadzone = False
 
     def __init__(self, params: SmcParams = SmcParams(), control_period: float = 1e-3) -> None:
         self.config = params
         self.control_period = control_period
         self.name = CATALOG_NAMES[params.variant]
+        if params.deadzone == 'adaptive':
+            self.name += ADAPTIVE_SUFFIX
         super().__init__(pack(params, control_period), STATE_SIZE)
+
+    def reset(self) -> None:
+        """Clear filters, integrator and the fault (the estimates too unless keep_deadzone)."""
+        known = self.state[[S_DZ_POS, S_DZ_NEG, S_DZ_KNOWN]].copy()
+        super().reset()
+        if self.keep_deadzone and self.config.deadzone == 'adaptive':
+            self.state[[S_DZ_POS, S_DZ_NEG, S_DZ_KNOWN]] = known
+
+    def switching_gain(self) -> float:
+        """Return the ks in use: the configured one, or (adaptive) the (33) bound if larger."""
+        if self.config.deadzone != 'adaptive':
+            return self.config.ks
+        pos, neg = self.deadzone_estimates()
+        return max(self.config.ks, (1.0 + self.config.deadzone_margin)
+                   * max(opening(pos), opening(neg)))
+
+    def deadzone_estimates(self) -> tuple[float, float]:
+        """Return (dz+^, dz-^) in use (the configured ones until the first sample)."""
+        if self.config.deadzone != 'adaptive' or self.state[S_DZ_KNOWN] == 0.0:
+            return self.config.deadzone_pos, self.config.deadzone_neg
+        return float(self.state[S_DZ_POS]), float(self.state[S_DZ_NEG])
+
+    def diagnostic_values(self) -> dict[str, str]:
+        """Dead-zone estimates and the switching gain in use (for /diagnostics)."""
+        pos, neg = self.deadzone_estimates()
+        return {'deadzone_mode': self.config.deadzone, 'deadzone_pos_estimate': f'{pos:.6g}',
+                'deadzone_neg_estimate': f'{neg:.6g}',
+                'switching_gain': f'{self.switching_gain():.6g}'}

@@ -394,8 +394,14 @@ class ControllerNode(BenchNode):
             hardware_id=self.axis, values=values)] + self.extra_statuses())
 
     def extra_statuses(self) -> list[messages.DiagnosticStatusData]:
-        """Further /diagnostics statuses of the law, published with the node's (none here)."""
-        return []
+        """With ``deadzone: adaptive``, the dead-zone estimates in use as a second status."""
+        values_of = getattr(self.controller, 'diagnostic_values', None)
+        values = values_of() if values_of is not None else {}
+        if values.get('deadzone_mode') != 'adaptive':
+            return []
+        return [messages.DiagnosticStatusData(
+            level=messages.OK, name=f'{self.get_name()}: {self.axis} dead zone',
+            message='adaptive dead-zone estimates', hardware_id=self.axis, values=values)]
 
     def on_shutdown(self) -> None:
         """Publish the neutral valve command (before the context is shut down).

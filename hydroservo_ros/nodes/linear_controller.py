@@ -28,7 +28,6 @@ from __future__ import annotations
 
 from typing import Any
 
-from hydroservo_ros import messages
 from hydroservo_ros.control.linear import LinearController, LinearParams, NODE_NAME
 from hydroservo_ros.nodes.common import run
 from hydroservo_ros.nodes.controller_common import ControllerNode, POSITION
@@ -39,15 +38,6 @@ class LinearControllerNode(ControllerNode):
 
     NODE_NAME = NODE_NAME
     LAW_PARAMS = LinearParams
-
-    def extra_statuses(self) -> list[messages.DiagnosticStatusData]:
-        """With ``deadzone: adaptive``, the dead-zone estimates in use as a second status."""
-        values = self.controller.diagnostic_values()
-        if values.get('deadzone_mode') != 'adaptive':
-            return []
-        return [messages.DiagnosticStatusData(
-            level=messages.OK, name=f'{self.get_name()}: {self.axis} dead zone',
-            message='adaptive dead-zone estimates', hardware_id=self.axis, values=values)]
 
     def make_controller(self, law: LinearParams, control_period: float) -> LinearController:
         """Build the core P-PI controller (adapted dead-zone estimates survive its resets)."""

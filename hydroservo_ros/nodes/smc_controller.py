@@ -17,9 +17,12 @@
     ros2 run hydroservo_ros smc_controller --ros-args
         --params-file config/smc_controller.yaml -p axis:=compression -p variant:=sigmoid
 
-``variant`` (classic | feedforward | sigmoid) is a parameter of the law
+``variant`` (classic | feedforward | sigmoid | super_twisting) is a parameter of the law
 (:class:`hydroservo_ros.control.smc.SmcParams`) and can be changed at run time like the gains.
-Everything but the law lives in :mod:`hydroservo_ros.nodes.controller_common`.
+Everything but the law lives in :mod:`hydroservo_ros.nodes.controller_common`. With
+``deadzone: adaptive`` the node adds a second /diagnostics status,
+``smc_controller: <axis> dead zone``, with the estimates and the switching gain in use (so the
+recorder's bags hold them too), and keeps the estimates across its resets.
 """
 
 from __future__ import annotations
@@ -37,8 +40,10 @@ class SmcControllerNode(ControllerNode):
     LAW_PARAMS = SmcParams
 
     def make_controller(self, law: SmcParams, control_period: float) -> SmcController:
-        """Build the core sliding-mode controller."""
-        return SmcController(law, control_period)
+        """Build the core sliding-mode controller (adapted estimates survive its resets)."""
+        controller = SmcController(law, control_period)
+        controller.keep_deadzone = True
+        return controller
 
     def required_channels(self, law: SmcParams) -> tuple[int, ...]:
         """Return the channels the law uses: the pressures too for the feed-forward variants."""
