@@ -94,7 +94,7 @@ def _linear_adaptive(bench: BenchParams, axis: str, path: Path | None,
 
 
 def _smc_factory(name: str, adaptive: bool = False) -> Any:
-    """Factory of catalog entry ``name`` (its variant; the dead zone adaptive or fixed)."""
+    """Return the factory of entry ``name`` (its variant; the dead zone adaptive or fixed)."""
     def factory(bench: BenchParams, axis: str, path: Path | None,
                 period: float) -> smc.SmcController:
         params = dataclasses.replace(smc_params(path, SMC_VARIANTS[name]),

@@ -57,7 +57,8 @@ import numpy as np
 
 CONTROLLERS: tuple[str, ...] = ('linear', 'smc', 'smc_ff', 'smc_ff_sigmoid')
 #: Also accepted by --controllers: the laws beyond the paper (its section 6).
-EXTRA_CONTROLLERS: tuple[str, ...] = ('smc_st', 'linear_adaptive')
+EXTRA_CONTROLLERS: tuple[str, ...] = ('smc_st', 'linear_adaptive', 'smc_adaptive',
+                                      'smc_ff_adaptive', 'smc_ff_sigmoid_adaptive')
 PROFILE_NAMES: tuple[str, ...] = ('sine', 'step', 'trapezoid')
 DEFAULT_DURATION = 20.0
 DEFAULT_AXIS = 'compression'
@@ -315,7 +316,9 @@ def run(args: argparse.Namespace) -> int:
         bench = load_bench_or_default(args.bench)
         configs = {'linear': args.linear_config, 'smc': args.smc_config,
                    'smc_ff': args.smc_config, 'smc_ff_sigmoid': args.smc_config,
-                   'smc_st': args.smc_config, 'linear_adaptive': args.linear_config}
+                   'smc_st': args.smc_config, 'linear_adaptive': args.linear_config,
+                   'smc_adaptive': args.smc_config, 'smc_ff_adaptive': args.smc_config,
+                   'smc_ff_sigmoid_adaptive': args.smc_config}
         results = run_comparison(bench, args.axis, args.duration, args.control_period,
                                  tuple(args.controllers), tuple(args.profiles), configs)
         write_results(results, args.out, not args.no_bags,
