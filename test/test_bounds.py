@@ -136,3 +136,25 @@ def test_cli_reports_conditions(capsys):
     assert '(31)' in out and '(33)' in out and '(28)' in out
     assert 'bench dead zone 0.06262 -> satisfied' in out
     assert rc == 0  # ks = 0.067 satisfies (33) and the sustained (31)
+
+
+def test_cli_super_twisting_report(capsys):
+    # python -m hydroservo_ros smc-bounds --super-twisting: the (31)/(33) report, then
+    # Levant's conditions for the file's st_k1, st_k2 over the three references.
+    from hydroservo_ros.__main__ import main
+    from hydroservo_ros.model.parameters import load_bench
+    rc = main(['smc-bounds', '--super-twisting'])
+    out = capsys.readouterr().out
+    assert rc == 0, out
+    assert '(33)' in out
+    assert 'Super-twisting gain conditions (Levant), configured k1 = 1 nu/m^0.5, k2 = 0.7 nu/s' \
+        in out
+    rows = {line.split()[0]: line.split()[1:] for line in out.splitlines()
+            if line.split()[:1] and line.split()[0] in ('sine', 'step', 'trapezoid')}
+    assert set(rows) == {'sine', 'step', 'trapezoid'}
+    expected = smc_bounds.evaluate_super_twisting(load_bench(), 'compression')
+    for name, values in rows.items():
+        profile = expected['profiles'][name]
+        assert float(values[0]) == pytest.approx(profile['lipschitz_sustained'], rel=1e-3)
+        assert float(values[1]) == pytest.approx(profile['lipschitz_smooth'], rel=1e-3)
+    assert f'k2 > {expected["k2_min"]:.4g}' in out and 'dead-zone jumps included' in out

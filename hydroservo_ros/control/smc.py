@@ -35,6 +35,10 @@ Phi1 and Phi2 (eqs 15-18) take the branch of the feed-forward's direction (S(nu)
 sign of v_ff). Their pressure drops are floored at ``min_pressure_drop`` so the ratio never
 divides by zero. All plant constants are the controller's own parameters (its knowledge of
 the bench), not read from the bench.
+
+With ``deadzone: adaptive`` (beyond the paper, its section 6) the law tracks the valve's
+dead-zone edges on line (:mod:`hydroservo_ros.control.deadzone`) and uses the switching gain
+max(ks, (1 + deadzone_margin) max(|f(dz+^)|, |f(dz-^)|)): condition (33) on the estimates.
 """
 
 from __future__ import annotations
