@@ -19,7 +19,6 @@ linear_controller (linear_adaptive) and smc_controller with variant sigmoid
 """
 
 import math
-import time
 
 from hydroservo_ros.nodes.linear_controller import LinearControllerNode
 from hydroservo_ros.nodes.smc_controller import SmcControllerNode
@@ -41,15 +40,6 @@ def run(rig, samples):
     rig.run(samples * PERIOD, period=PERIOD)
 
 
-def run_until(rig, condition, timeout=60.0):
-    end = time.monotonic() + timeout
-    while not condition():
-        if time.monotonic() > end:
-            return False
-        run(rig, 5)
-    return True
-
-
 def estimates(diags):
     out = [d['values'] for d in diagnostics_levels(diags) if d['name'].endswith('dead zone')]
     return [(float(v['deadzone_pos_estimate']), float(v['deadzone_neg_estimate'])) for v in out]
@@ -63,7 +53,7 @@ def start(ros, name, **params):
                      diagnostics_period=0.2, deadzone_hold_time=0.05, **params)
     rig = ControllerRig(ros)
     # Discovery is not instant: feed samples until the node computes.
-    assert run_until(rig, lambda: node._counts['computed'] > 0), \
+    assert rig.run_until(lambda: node._counts['computed'] > 0, timeout=60.0, period=PERIOD), \
         f'the node never left neutral: {node._reason}, {node._counts}'
     return node, rig
 
@@ -80,7 +70,7 @@ def test_estimates_on_diagnostics_follow_a_load_that_does_not_move(ros, name):
     assert ros.spin_until(lambda: bool(estimates(diags)), timeout=10.0)
     first = estimates(diags)[0]
     assert first == NODES[name][3]
-    run_until(rig, lambda: estimates(diags)[-1][0] > 0.25, timeout=60.0)
+    rig.run_until(lambda: estimates(diags)[-1][0] > 0.25, timeout=60.0, period=PERIOD)
     pos, neg = estimates(diags)[-1]
     assert pos > 0.25 and neg == first[1]     # only the edge with evidence moved
     assert pos <= 0.5                         # projection bound deadzone_max
@@ -107,5 +97,5 @@ def test_runtime_updates_validated_and_neutral_on_nan(ros, name):
         assert answer.startswith('Setting parameter failed') and param in answer, answer
     assert node.controller.config.deadzone == 'adaptive'
     rig.position = math.nan
-    assert run_until(rig, lambda: rig.commands()[-10:] == [0.0] * 10, timeout=20.0)
+    assert rig.run_until(lambda: rig.commands()[-10:] == [0.0] * 10, timeout=20.0, period=PERIOD)
     assert ros.wait_for_log('position not finite', severity='WARN')

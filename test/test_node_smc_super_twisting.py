@@ -15,7 +15,6 @@
 """smc_controller node with variant super_twisting, on real rclpy (the ``ros`` fixture)."""
 
 import math
-import time
 
 from hydroservo_ros.control import smc
 from hydroservo_ros.control.smc import SmcController
@@ -37,7 +36,8 @@ def start(ros, **params):
     node = ros.start(SmcControllerNode, YAML, variant='super_twisting', **params)
     rig = ControllerRig(ros)
     # Discovery of the pressure topics is not instant: feed samples until control runs.
-    assert run_until(rig, lambda: any(u != 0.0 for u in rig.commands())), \
+    assert rig.run_until(lambda: any(u != 0.0 for u in rig.commands()), timeout=60.0,
+                         period=PERIOD), \
         'the node never left neutral'
     return node, rig
 
@@ -50,15 +50,6 @@ def run(rig, samples):
     pump pressure) behind the position's, which is always ready again.
     """
     rig.run(samples * PERIOD, period=PERIOD)
-
-
-def run_until(rig, condition, timeout=60.0):
-    end = time.monotonic() + timeout
-    while not condition():
-        if time.monotonic() > end:
-            return False
-        run(rig, 5)
-    return True
 
 
 def last_block(commands):
@@ -114,11 +105,11 @@ def test_nan_pressure_gives_neutral_and_error_diagnostics(ros):
     node, rig = start(ros)
     diags = collect_diagnostics(ros)
     rig.p1 = math.nan
-    assert run_until(rig, lambda: rig.commands()[-20:] == [0.0] * 20, timeout=20.0)
+    assert rig.run_until(lambda: rig.commands()[-20:] == [0.0] * 20, timeout=20.0, period=PERIOD)
     assert ros.wait_for_log('pressure_bottom not finite', severity='WARN')
     assert ros.spin_until(lambda: any(d['level'] == 2 for d in diagnostics_levels(diags)),
                           timeout=5.0)
     rig.p1 = 4.8e6
     # Fresh again for longer than recovery_time: reset, control resumes.
-    assert run_until(rig, lambda: rig.commands()[-1] != 0.0, timeout=20.0)
+    assert rig.run_until(lambda: rig.commands()[-1] != 0.0, timeout=20.0, period=PERIOD)
     assert not node.controller.fault
