@@ -137,9 +137,13 @@ def test_profile_time_starts_with_the_first_position_then_follows_the_profile(ro
     stamps, pos, vel = _samples(references, after_ns=t0 + 2_000_000)
     tau = (stamps - t0) * 1e-9
     assert tau[-1] > 2.0   # into the sine (start delay 1 s)
-    want_pos, want_vel = evaluate(_profile(), tau, STROKE)
+    profile = _profile()
+    want_pos, want_vel = evaluate(profile, tau, STROKE)
     np.testing.assert_allclose(pos, want_pos, atol=ATOL)
-    np.testing.assert_allclose(vel, want_vel, atol=ATOL)
+    # t0 is known to +-1 ms (the status gives the profile time in ms): the velocity, which
+    # jumps from 0 to A omega where the sine starts, is compared away from that instant.
+    away = np.abs(tau - profile.start_delay) > 2e-3
+    np.testing.assert_allclose(vel[away], want_vel[away], atol=ATOL)
     assert pos.max() > 0.2 + 0.01
     # At most one sample per period of the 1 kHz timer.
     assert len(stamps) <= (stamps[-1] - stamps[0]) / 1e6 * 1.02 + 2

@@ -73,7 +73,8 @@ from hydroservo_ros.nodes.common import (BenchNode, ConfigPublisher, Diagnostics
                                          now_ns, ParameterGroups, qos_for, RECORDER, run)
 from hydroservo_ros.nodes.options import RECORDER_READ_ONLY, RecorderParams
 from hydroservo_ros.params import ParameterError
-from rclpy.event_handler import SubscriptionEventCallbacks
+from rclpy.event_handler import QoSSubscriptionEventType
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.qos import HistoryPolicy, QoSProfile
 import yaml
 
@@ -156,7 +157,8 @@ class RecorderNode(BenchNode):
         self._connections: dict[str, Any] = {}
         # One [count] list per topic: the callback's only bookkeeping is one increment.
         self._counts = {topic: [0] for topic in self.topics}
-        self._lost = {topic: [0] for topic in self.topics}
+        self._lost_events: dict[str, Any] = {}
+        self._lost_final: dict[str, int] | None = None
         self._window_start = dict.fromkeys(self.topics, 0)
         self._lost_window_start = dict.fromkeys(self.topics, 0)
         self._configs: dict[str, str] = {}
@@ -167,10 +169,16 @@ class RecorderNode(BenchNode):
             self._connections[topic] = self._writer.add_connection(
                 topic, msgtype, typestore=self._typestore,
                 offered_qos_profiles=[bag_qos(topic)])
-            self.create_subscription(
+            subscription = self.create_subscription(
                 types.get(msgtype), topic, self._callback(topic), subscription_qos(topic),
-                raw=True, event_callbacks=SubscriptionEventCallbacks(
-                    message_lost=self._lost_callback(topic)))
+                raw=True)
+            # The message_lost status is polled (lost()), not given to the executor as an
+            # event callback: rclpy's EventsExecutor runs such a Waitable through asyncio at
+            # every event, and a recorder that stopped answering SIGINT under load (twice in
+            # CI) had 15 of them. The handle is the one rclpy's EventHandler wraps.
+            with subscription.handle:
+                self._lost_events[topic] = _rclpy.EventHandle(
+                    subscription.handle, QoSSubscriptionEventType.RCL_SUBSCRIPTION_MESSAGE_LOST)
         if topics.CONFIG not in self._connections:
             self._connections[topics.CONFIG] = None   # merged config only, see on_shutdown
         self._started_ns = now_ns(self)
@@ -210,13 +218,6 @@ class RecorderNode(BenchNode):
                 counter[0] += 1
         return callback
 
-    def _lost_callback(self, topic: str):
-        counter = self._lost[topic]
-
-        def on_message_lost(info: Any) -> None:
-            counter[0] += info.total_count_change
-        return on_message_lost
-
     def counts(self) -> dict[str, int]:
         """Return the number of messages written so far, by topic."""
         return {topic: counter[0] for topic, counter in self._counts.items()}
@@ -227,9 +228,15 @@ class RecorderNode(BenchNode):
         The subscriptions' ``message_lost`` event (rmw ``RMW_EVENT_MESSAGE_LOST``; Fast DDS
         raises it for the gaps in a writer's sequence numbers): samples that never reached
         this process, e.g. while its DDS receive thread got no CPU. Every sample that does
-        reach it is written.
+        reach it is written. Read from each subscription's status (cumulative counts).
         """
-        return {topic: counter[0] for topic, counter in self._lost.items()}
+        if self._lost_final is not None:
+            return dict(self._lost_final)
+        out = {}
+        for topic, event in self._lost_events.items():
+            with event:
+                out[topic] = int(event.take_event().total_count)
+        return out
 
     def _remember_config(self, data: bytes) -> None:
         try:
@@ -316,6 +323,9 @@ class RecorderNode(BenchNode):
                 self._writer.set_custom_data(bag.LOST_KEY, yaml.safe_dump(self.lost()))
         finally:
             self._writer.close()
+            self._lost_final = self.lost()
+            for event in self._lost_events.values():
+                event.destroy_when_not_in_use()
         total = sum(self.counts().values())
         lost = {t: n for t, n in self.lost().items() if n}
         self.get_logger().info(
