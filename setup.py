@@ -64,6 +64,6 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': ['hydroservo = hydroservo_ros.__main__:main'] + [
-            f'{node} = hydroservo_ros.nodes.{node}:main' for node in NODES],
+            f'{node} = hydroservo_ros.nodes.entry:{node}' for node in NODES],
     },
 )
