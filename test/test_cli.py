@@ -74,6 +74,12 @@ def test_report_of_an_experiment_bag_reproduces_its_metrics(tmp_path, capsys):
 def test_experiment_rejects_bad_options(tmp_path, capsys):
     assert main(['experiment', '--amplitude', '9', '--out', str(tmp_path / 'x')]) == 2
     assert '--amplitude' in capsys.readouterr().err
+    # Within the option's range, but past the 0.4 m stroke: refused, not clamped silently.
+    assert main(['experiment', '--amplitude', '0.5', '--duration', '3',
+                 '--out', str(tmp_path / 'past')]) == 2
+    err = capsys.readouterr().err
+    assert 'the sine reference leaves the stroke [0, 0.4] m' in err and '--amplitude 0.5' in err
+    assert not (tmp_path / 'past').exists()
     bad = tmp_path / 'bench.yaml'
     bad.write_text('plant_sim:\n  ros__parameters:\n    fluid:\n      density: 1.0e3x\n')
     assert main(['experiment', '--bench', str(bad), '--out', str(tmp_path / 'y')]) == 2
@@ -131,6 +137,9 @@ def test_report_t_end_leaves_out_the_tail_of_the_bag(tmp_path, capsys):
     (['--t-end', '9'], '--t-end 9 s is outside the bag: the bag spans [0, 3.999] s'),
     (['--t-end', '-1'], '--t-end -1 s must be greater than --t-start 0 s'),
     (['--t-end', 'nan'], '--t-end nan is not a finite number'),
+    (['--t-start', '-5'], '--t-start -5 s is negative'),
+    (['--t-start', '100'], '--t-start 100 s leaves no sample to analyse: the bag spans [0, '
+                           '3.999] s'),
 ])
 def test_report_t_end_is_validated(tmp_path, capsys, args, message):
     bag = _bag_with_a_bad_tail(tmp_path / 'bag')

@@ -68,3 +68,18 @@ def test_clamped_to_stroke_with_zero_velocity_there():
 def test_unknown_kind_rejected():
     with pytest.raises(ValueError, match='unknown profile kind'):
         evaluate(ProfileParams(kind='zigzag'), T, 0.4)
+
+
+@pytest.mark.parametrize('kind, offset, amplitude, inside', [
+    ('sine', 0.2, 0.05, True), ('sine', 0.2, 0.25, False), ('sine', 0.03, 0.05, False),
+    ('step', 0.36, 0.05, False), ('trapezoid', 0.3, 0.1, True), ('trapezoid', 0.35, 0.1, False),
+    ('excite', 0.2, 0.05, True),
+])
+def test_check_within_stroke(kind, offset, amplitude, inside):
+    from hydroservo_ros.experiment.profiles import check_within_stroke
+    profile = ProfileParams(kind=kind, offset=offset, amplitude=amplitude)
+    if inside:
+        check_within_stroke(profile, 20.0, 0.4)
+    else:
+        with pytest.raises(ValueError, match=r'leaves the stroke \[0, 0.4\] m'):
+            check_within_stroke(profile, 20.0, 0.4)

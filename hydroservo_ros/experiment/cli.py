@@ -32,6 +32,7 @@ from hydroservo_ros.experiment.bag import BagError
 from hydroservo_ros.experiment.options import (add_profile_arguments, profile_from_args,
                                                window_start)
 from hydroservo_ros.experiment.outputs import write_outputs
+from hydroservo_ros.experiment.profiles import check_within_stroke
 from hydroservo_ros.experiment.runner import run_experiment
 from hydroservo_ros.model.measurement import AXES
 from hydroservo_ros.model.parameters import load_bench
@@ -62,6 +63,8 @@ def run(args: argparse.Namespace) -> int:
         bench = load_bench(args.bench)
         profile = profile_from_args(args)
         axes = AXES if args.axes == 'both' else (args.axes,)
+        for axis in axes:
+            check_within_stroke(profile, args.duration, bench.axis(axis).cylinder.stroke)
         controllers = {axis: make_controller(args.controller, bench, axis,
                                              args.controller_config, args.period)
                        for axis in axes}

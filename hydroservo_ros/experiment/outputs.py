@@ -125,7 +125,10 @@ class WindowError(ValueError):
 
 
 def check_window(record: RunRecord, t_start: float, t_end: float | None) -> None:
-    """Check a metrics window against a record: finite, t_end > t_start, within the record.
+    """Check a metrics window against a record: finite, t_start >= 0, within the record.
+
+    t_start must leave samples (below the record's last time); t_end, when given, must be
+    greater than t_start and within the record.
 
     Raises:
         WindowError: naming the option, its value and the bag's time span.
@@ -136,6 +139,12 @@ def check_window(record: RunRecord, t_start: float, t_end: float | None) -> None
     span = f'the bag spans [{first:.6g}, {last:.6g}] s'
     if not math.isfinite(t_start):
         raise WindowError(f'--t-start {t_start!r} is not a finite number of seconds')
+    if t_start < 0.0:
+        raise WindowError(f'--t-start {t_start:g} s is negative: times are relative to the '
+                          'first position sample (0 s)')
+    if spans and t_start >= last:
+        raise WindowError(f'--t-start {t_start:g} s leaves no sample to analyse: {span} '
+                          '(times relative to the first position sample of a wall-clock bag)')
     if t_end is None:
         return
     if not math.isfinite(t_end):

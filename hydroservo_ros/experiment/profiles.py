@@ -104,6 +104,13 @@ def evaluate(profile: ProfileParams, t: np.ndarray | float,
 
     The velocity is the exact derivative of the profile, zero where clamped.
     """
+    pos, vel = unclamped(profile, t)
+    clamped = (pos < 0.0) | (pos > stroke)
+    return np.clip(pos, 0.0, stroke), np.where(clamped, 0.0, vel)
+
+
+def unclamped(profile: ProfileParams, t: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
+    """Return the profile's position [m] and velocity [m/s] at ``t`` [s], not clamped."""
     t = np.asarray(t, dtype=float)
     tau = t - profile.start_delay
     on = tau >= 0.0
@@ -133,8 +140,22 @@ def evaluate(profile: ProfileParams, t: np.ndarray | float,
         pos, vel = np.clip(pos, lo, hi), np.where(guarded, 0.0, vel)
     else:
         raise ValueError(f'unknown profile kind {profile.kind!r}; allowed: {PROFILE_KINDS}')
-    clamped = (pos < 0.0) | (pos > stroke)
-    return np.clip(pos, 0.0, stroke), np.where(clamped, 0.0, vel)
+    return pos, vel
+
+
+def check_within_stroke(profile: ProfileParams, duration: float, stroke: float) -> None:
+    """Check that the profile stays in [0, stroke] over ``duration`` s (1 ms grid).
+
+    Raises:
+        ValueError: naming the range the profile reaches and its offset and amplitude
+            (evaluate() would clamp it silently).
+    """
+    pos, _ = unclamped(profile, np.linspace(0.0, duration, int(duration * 1000) + 2))
+    low, high = float(pos.min()), float(pos.max())
+    if low < 0.0 or high > stroke:
+        raise ValueError(f'the {profile.kind} reference leaves the stroke [0, {stroke:g}] m: '
+                         f'it spans [{low:.4g}, {high:.4g}] m (--offset {profile.offset:g}, '
+                         f'--amplitude {profile.amplitude:g})')
 
 
 @functools.lru_cache(maxsize=64)
