@@ -20,7 +20,9 @@ rate of the reference and the control period of both controllers set to one chos
 process in its own session, stops it with SIGINT to its process group (Ctrl-C in a terminal:
 every node gets the terminal's SIGINT and launch's own) and parses launch's report of every
 process' exit. :func:`compare_with_lockstep` reads the recorded bag and runs the in-process
-lockstep experiment of the same configuration.
+lockstep experiment of the same configuration. :func:`loop_interruptions` says what stopped
+the recorded loop for longer than a stale timeout inside a window: then the graph ran another
+loop than the lockstep one, and the tests compare with a looser bound.
 """
 
 from __future__ import annotations
@@ -53,6 +55,54 @@ CATALOG = {'linear': 'linear', 'smc': 'smc_ff_sigmoid'}
 _STARTED = re.compile(r'\[INFO\] \[([\w.-]+)-\d+\]: process started with pid')
 _CLEAN = re.compile(r'\[INFO\] \[([\w.-]+)-\d+\]: process has finished cleanly')
 _DIED = re.compile(r'\[ERROR\] \[([\w.-]+)-\d+\]: process has died \[pid \d+, exit code (-?\d+)')
+#: A controller's neutral episode in its log (wall-clock time, reason).
+_NEUTRAL = re.compile(r'\[WARN\] \[(\d+\.\d+)\] \[\w+_controller\]: neutral command: (.+)')
+NS = 1_000_000_000
+
+
+def bag_rows(bag: Path, topic: str, stamped: bool = True) -> list[tuple[int, int]]:
+    """Return (header stamp, bag receive time) [ns] of the messages on ``topic`` in ``bag``.
+
+    With ``stamped`` false (std_msgs/Float64 has no header) the stamp is the receive time.
+    """
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import get_typestore, Stores
+    out = []
+    with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
+        conns = [c for c in reader.connections if c.topic == topic]
+        for conn, t, raw in reader.messages(connections=conns):
+            if stamped:
+                stamp = reader.deserialize(raw, conn.msgtype).header.stamp
+                out.append((stamp.sec * NS + stamp.nanosec, t))
+            else:
+                out.append((t, t))
+    return out
+
+
+def loop_interruptions(bag: Path, axis: str, start_ns: int, end_ns: int, log: str,
+                       stale_timeout: float) -> list[str]:
+    """Return what interrupted the recorded loop of ``axis`` in [start_ns, end_ns] (wall clock).
+
+    Checked: gaps longer than ``stale_timeout`` between the position samples and between the
+    references (header stamps: the publisher stalled), between the commands (receive times),
+    and the controller's neutral episodes in ``log`` (an input stale for it: a late delivery
+    the recorder may not have seen). Empty when the loop ran through the window.
+    """
+    from hydroservo_ros import topics
+    found = []
+    for name, topic, stamped in (('position', topics.position(axis), True),
+                                 ('reference', topics.reference(axis), True),
+                                 ('valve command', topics.valve_cmd(axis), False)):
+        times = np.array([s for s, _ in bag_rows(bag, topic, stamped)], dtype=np.int64)
+        inside = np.concatenate(([start_ns], times[(times > start_ns) & (times < end_ns)],
+                                 [end_ns]))
+        gap = float(np.diff(inside).max()) / NS
+        if gap > stale_timeout:
+            found.append(f'{name} gap of {gap * 1e3:.0f} ms')
+    for stamp, reason in _NEUTRAL.findall(log):
+        if start_ns <= float(stamp) * NS <= end_ns:
+            found.append(f'controller neutral at +{float(stamp) - start_ns / NS:.2f} s: {reason}')
+    return found
 
 
 def _edit(path: Path, node: str, change: Callable[[dict], None]) -> None:
@@ -63,18 +113,23 @@ def _edit(path: Path, node: str, change: Callable[[dict], None]) -> None:
 
 
 def write_config(directory: Path, rate: float, reference_rate: float,
-                 stale_timeout: float) -> Path:
+                 stale_timeout: float, start_delay: float | None = None) -> Path:
     """Copy config/ to ``directory`` with the bench running at ``rate`` [Hz].
 
     plant_sim samples and publishes at ``rate`` (bench ``simulation.sensor_rate``), both
     controllers are discretized with ``control_period = 1 / rate`` and consider an input
-    stale after ``stale_timeout`` [s], the reference publishes at ``reference_rate``.
+    stale after ``stale_timeout`` [s], the reference publishes at ``reference_rate`` and, if
+    given, holds its offset ``start_delay`` [s] before the profile moves.
     """
     shutil.copytree(ROOT / 'config', directory)
     _edit(directory / 'bench.yaml', 'plant_sim',
           lambda p: p['simulation'].update(sensor_rate=float(rate)))
-    _edit(directory / 'reference.yaml', 'reference',
-          lambda p: p.update(rate=float(reference_rate)))
+
+    def reference(p: dict) -> None:
+        p.update(rate=float(reference_rate))
+        if start_delay is not None:
+            p['profile'].update(start_delay=float(start_delay))
+    _edit(directory / 'reference.yaml', 'reference', reference)
     for node in ('linear_controller', 'smc_controller'):
         _edit(directory / f'{node}.yaml', node,
               lambda p: p.update(control_period=1.0 / rate, stale_timeout=float(stale_timeout)))
@@ -187,6 +242,8 @@ class Comparison:
     control_period: float  # control period recorded in the bag [s]
     reference_amplitude: float  # max |reference - offset| of the graph in the window [m]
     position_span: float   # peak-to-peak measured position / peak-to-peak reference, graph
+    window_start: float    # wall-clock time [s] of the graph's window start (profile moves)
+    window: float          # window length [s]
 
     def ratio(self, key: str) -> float:
         """Return graph / lockstep of metric ``key``."""
@@ -196,6 +253,12 @@ class Comparison:
         """Return True if the graph kept its rate: 95 % of the samples, no gap over 3 periods."""
         return (self.samples >= 0.95 * self.expected_samples
                 and self.largest_gap <= 3.0 * period * 1.01)
+
+    def interruptions(self, bag: Path, axis: str, log: str, stale_timeout: float) -> list[str]:
+        """Return :func:`loop_interruptions` over this comparison's window."""
+        start = int(self.window_start * NS)
+        return loop_interruptions(bag, axis, start, start + int(self.window * NS), log,
+                                  stale_timeout)
 
     def summary(self) -> str:
         """Return one line with the numbers."""
@@ -270,4 +333,5 @@ def compare_with_lockstep(bag: Path, config: Path, controller: str, axis: str,
         reference_amplitude=float(np.nanmax(np.abs(shifted.reference_position
                                                    - profile.offset))),
         position_span=float(np.ptp(shifted.position) / (
-            np.nanmax(shifted.reference_position) - np.nanmin(shifted.reference_position))))
+            np.nanmax(shifted.reference_position) - np.nanmin(shifted.reference_position))),
+        window_start=t_move, window=duration)

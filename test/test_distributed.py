@@ -222,7 +222,7 @@ def test_default_sweep_needs_no_dask(tmp_path):
             'from hydroservo_ros.__main__ import main\n'
             f'argv = ["sweep", "--n", "1", "--duration", "0.2", "--no-progress", "--out", '
             f'{str(tmp_path)!r}]\n'
-            'print("rc", main(argv), main(argv + ["--cluster", "local:1"]))')
+            'print("rc", main(argv), main(argv + ["--force", "--cluster", "local:1"]))')
     proc = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                           timeout=600)
     assert 'rc 0 2' in proc.stdout, proc.stderr

@@ -45,7 +45,16 @@ within 1/2 and 2 times the lockstep value when the graph kept its rate, within 1
 least 40 % of them present, and the measured position spanning 80-150 % of the reference's
 span. An unstable loop (the 1 kHz smc: x35), no control (span 0), a law or rate that ignores
 the parameter files (checked in the bag's configuration) fail. With 100 Hz on a quieter
-machine the ratio was 1.15 (4.28 mm against 3.71 mm, smc). Skipped where rclpy, launch,
+machine the ratio was 1.15 (4.28 mm against 3.71 mm, smc).
+
+"Kept its rate" also means nothing stopped the loop inside the window for longer than the
+stale timeout (:func:`launch_runs.loop_interruptions`): no gap in the positions, references
+or commands, no neutral episode in the controller's log. On 2 cores a process of the graph
+sometimes stalls for about 0.33 s 2-3 s after another process started (here: the ``ros2
+param set`` that starts the profile); the controller then holds the valve neutral, as it
+must, and that run is compared with the looser bound. The profile waits ``START_DELAY``
+after its restart, longer than the shipped 1 s, so that such a stall mostly falls before the
+window. Skipped where rclpy, launch,
 launch_ros or ros2cli are missing.
 """
 
@@ -64,7 +73,7 @@ RATE = 50.0             # Hz: plant samples, control period 1 / RATE
 REFERENCE_RATE = 100.0  # Hz
 STALE_TIMEOUT = 0.2     # s, 10 periods: a short stall of the loaded machine is no fault
 SINE = 5.0              # s of the sine compared (one period of the 0.2 Hz sine)
-START_DELAY = 1.0       # s, profile.start_delay of config/reference.yaml
+START_DELAY = 3.0       # s, profile.start_delay written into the run's reference.yaml
 #: graph / lockstep bounds: (low, high where the graph kept its rate, high otherwise)
 MAX_RATIO = (1 / 2, 2.0, 7.0)
 RMS_RATIO = (1 / 2, 2.0, 5.0)
@@ -74,7 +83,8 @@ RMS_RATIO = (1 / 2, 2.0, 5.0)
 @pytest.mark.parametrize('controller', ['linear', 'smc'])
 def test_sim_launch_tracks_like_lockstep(ros_package, ros2_cli, processes, tmp_path,
                                          controller, axis):
-    config = write_config(tmp_path / 'config', RATE, REFERENCE_RATE, STALE_TIMEOUT)
+    config = write_config(tmp_path / 'config', RATE, REFERENCE_RATE, STALE_TIMEOUT,
+                          START_DELAY)
     bag = tmp_path / 'bag'
     run = LaunchRun(processes, 'sim.launch.py', {
         'controller': controller, 'axis': axis, 'profile': 'hold', 'record': 'true',
@@ -103,8 +113,10 @@ def test_sim_launch_tracks_like_lockstep(ros_package, ros2_cli, processes, tmp_p
     assert cmp.median_interval == pytest.approx(1.0 / RATE, rel=0.05), cmp.summary()
     assert cmp.samples >= 0.4 * cmp.expected_samples, cmp.summary()
     assert 0.8 <= cmp.position_span <= 1.5, cmp.summary()
-    regular = cmp.kept_rate(1.0 / RATE)
+    interrupted = cmp.interruptions(bag, axis, output, STALE_TIMEOUT)
+    regular = cmp.kept_rate(1.0 / RATE) and not interrupted
     for key, (low, high, starved) in (('max_abs_error_m', MAX_RATIO),
                                       ('rms_error_m', RMS_RATIO)):
         assert low <= cmp.ratio(key) <= (high if regular else starved), (
-            f'{key} ({"kept its rate" if regular else "starved"}): {cmp.summary()}')
+            f'{key} ({"kept its rate" if regular else "starved"}): {cmp.summary()}; '
+            f'interrupted: {interrupted or "no"}')

@@ -30,11 +30,17 @@ Checked:
   plain subscriber got is in the bag or among those DDS reported lost on the way to the
   recorder (its message_lost count, in the bag's metadata);
 - in ``held_loop``, the loop kept its rate (a sample in at least ``MIN_RATE`` of the periods,
-  a command for that fraction of the samples) and the recorded max |e| over the profile's
-  first ``DURATION`` s is within a factor of 2 of the lockstep run
-  (:func:`hydroservo_ros.experiment.runner.run_axis`, same bench, controller file, profile and
+  a command for that fraction of the samples) and the recorded max |e| over the first
+  ``DURATION`` s of the sine is within a factor of 2 of the lockstep run
+  (:func:`launch_runs.compare_with_lockstep`: same bench, controller file, profile and
   period; a factor because the real loop has a transport delay and jitter the lockstep run
-  has not; test_launch_sim.py checks the same through sim.launch.py).
+  has not; test_launch_sim.py checks the same through sim.launch.py). Where something
+  stopped the loop inside the window for longer than the stale timeout (a gap in the
+  positions, references or commands, or a neutral episode in the controller's log:
+  :func:`launch_runs.loop_interruptions`), the bound is ``STARVED_RATIO``: on 2 cores a
+  process of the graph sometimes stalls for about 0.33 s, 2-3 s after another one started,
+  and the controller then holds the valve neutral, as it must. The sine starts
+  ``HELD_START_DELAY`` s after the reference node, so such a stall mostly falls before it.
 
 Why the tracking is compared at ``HELD_RATE``, not at 1 kHz: on a 2-core machine the 1 kHz
 graph does not keep its rate (a late tick of plant_sim integrates several periods and
@@ -43,21 +49,15 @@ not the one the lockstep run computes. At 100 Hz the graph keeps its rate and tr
 15 % of the lockstep run (the real-time graph issue, issue 10, measured 4.28 against 3.71 mm).
 """
 
-import dataclasses
 import os
 import random
 import signal
 
 from hydroservo_ros import topics
-from hydroservo_ros.analysis.metrics import axis_metrics
-from hydroservo_ros.control.registry import make_controller
 from hydroservo_ros.experiment.bag import lost_in_transport, read_bag
-from hydroservo_ros.experiment.profiles import ProfileParams
-from hydroservo_ros.experiment.runner import run_axis
 from hydroservo_ros.model.measurement import AXES
 from hydroservo_ros.model.parameters import load_bench
 from hydroservo_ros.model.plant import BenchPlant
-from hydroservo_ros.params import from_mapping, read_ros_params
 from node_checks import CONFIG, ros_args
 import numpy as np
 import pytest
@@ -66,15 +66,19 @@ pytest.importorskip('rclpy')
 
 AXIS = 'compression'
 CONTROLLER = 'smc_ff_sigmoid'   # the catalog name of smc_controller.yaml (variant sigmoid)
-DURATION = 10.0                 # s of the profile compared with the lockstep run
-SKIP_START = 0.2                # s after the first reference (controller recovery_time 0.1 s)
+DURATION = 10.0                 # s of the moving profile compared with the lockstep run
 RATIO = 2.0
+#: Upper bound of graph / lockstep max |e| where something stopped the loop in the window for
+#: longer than the stale timeout (the launch test's bound for a starved graph).
+STARVED_RATIO = 7.0
 #: Smallest fraction of the periods with a sample (and of samples with a command) in the
 #: held loop's window: it fails below, with the numbers.
 MIN_RATE = 0.9
 #: Rate [Hz] of the loop compared with the lockstep run; HELD_STALE_TIMEOUT [s], 5 periods.
 HELD_RATE = 100.0
 HELD_STALE_TIMEOUT = 0.05
+#: s the reference holds its offset before the sine starts (the shipped file: 1 s).
+HELD_START_DELAY = 3.0
 NS = 1_000_000_000
 
 
@@ -84,8 +88,10 @@ def _wait(ros, condition, timeout, what, procs):
         raise AssertionError(f'{what} after {timeout} s\n{logs}')
 
 
-def _closed_loop(tmp, config, rate):
-    """Run the closed loop once with the parameter files of ``config`` (plant_sim at ``rate``).
+def _closed_loop(tmp, config, rate, seconds):
+    """Run the closed loop with the parameter files of ``config`` (plant_sim at ``rate``).
+
+    The loop runs ``seconds`` after the controller resumed control.
 
     Yield its bag, processes, exit codes, the commands and the probe's position stamps [ns].
     """
@@ -119,7 +125,7 @@ def _closed_loop(tmp, config, rate):
         start('reference', *ros_args(config / 'reference.yaml'))
         _wait(ros, lambda: 'control resumed' in procs['smc_controller'].output(), 60.0,
               'the controller never resumed control', procs.values())
-        ros.spin_for(DURATION + 2.0)
+        ros.spin_for(seconds)
         codes = {}
         for name in ('reference', 'smc_controller', 'plant_sim', 'recorder'):
             codes[name] = procs[name].stop(signal.SIGINT, timeout=30.0)
@@ -138,7 +144,7 @@ def _closed_loop(tmp, config, rate):
 @pytest.fixture(scope='module')
 def loop(tmp_path_factory):
     """Run the loop as shipped: every node with its parameter file, at the bench's 1 kHz."""
-    yield from _closed_loop(tmp_path_factory.mktemp('sim_loop'), CONFIG, 1000.0)
+    yield from _closed_loop(tmp_path_factory.mktemp('sim_loop'), CONFIG, 1000.0, DURATION + 2.0)
 
 
 @pytest.fixture(scope='module')
@@ -146,35 +152,21 @@ def held_loop(tmp_path_factory):
     """Run the loop at ``HELD_RATE``, a rate the graph holds on a loaded 2-core machine."""
     from launch_runs import write_config
     tmp = tmp_path_factory.mktemp('sim_loop_held')
-    config = write_config(tmp / 'config', HELD_RATE, HELD_RATE, HELD_STALE_TIMEOUT)
-    yield from _closed_loop(tmp, config, HELD_RATE)
+    config = write_config(tmp / 'config', HELD_RATE, HELD_RATE, HELD_STALE_TIMEOUT,
+                          HELD_START_DELAY)
+    yield from _closed_loop(tmp, config, HELD_RATE, HELD_START_DELAY + DURATION + 1.0)
 
 
 def _bag_times(bag, topic):
     """Return the bag (receive) timestamps [ns] of the messages on ``topic`` in ``bag``."""
-    from rosbags.highlevel import AnyReader
-    from rosbags.typesys import get_typestore, Stores
-    with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
-        conns = [c for c in reader.connections if c.topic == topic]
-        return [t for _, t, _ in reader.messages(connections=conns)]
-
-
-def _bag_rows(bag, topic):
-    """Return (header stamp, bag timestamp) [ns] of the messages on ``topic`` (rosbags)."""
-    from rosbags.highlevel import AnyReader
-    from rosbags.typesys import get_typestore, Stores
-    out = []
-    with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
-        conns = [c for c in reader.connections if c.topic == topic]
-        for conn, t, raw in reader.messages(connections=conns):
-            stamp = reader.deserialize(raw, conn.msgtype).header.stamp
-            out.append((stamp.sec * NS + stamp.nanosec, t))
-    return out
+    from launch_runs import bag_rows
+    return [t for _, t in bag_rows(bag, topic, stamped=False)]
 
 
 def _bag_stamps(bag, topic):
     """Return the header stamps [ns] of the messages on ``topic`` in ``bag``."""
-    return [s for s, _ in _bag_rows(bag, topic)]
+    from launch_runs import bag_rows
+    return [s for s, _ in bag_rows(bag, topic)]
 
 
 def _check_exits(loop):
@@ -189,15 +181,14 @@ def _check_exits(loop):
     assert loop['commands'] and loop['commands'][-1].data == 0.0
 
 
-def _loop_rate(bag):
-    """Return (positions, commands) in the profile window of the bag, from its messages.
+def _loop_rate(bag, start_ns, end_ns):
+    """Return (positions, commands) in the window [start_ns, end_ns] of the bag.
 
-    The window: the DURATION s of header stamps from the first reference on; the commands
-    (no header) are counted by receive time between the first and last position of it.
+    Positions by header stamp; the commands (no header) by receive time between the first and
+    last position of the window.
     """
-    ref = _bag_rows(bag, topics.reference(AXIS))
-    pos = [(s, t) for s, t in _bag_rows(bag, topics.position(AXIS))
-           if ref and ref[0][0] <= s <= ref[0][0] + DURATION * NS]
+    from launch_runs import bag_rows
+    pos = [(s, t) for s, t in bag_rows(bag, topics.position(AXIS)) if start_ns <= s <= end_ns]
     if not pos:
         return 0, 0
     commands = [t for t in _bag_times(bag, topics.valve_cmd(AXIS)) if pos[0][1] <= t <= pos[-1][1]]
@@ -210,37 +201,31 @@ def test_every_process_exits_cleanly_with_its_final_message(request, run):
 
 
 def test_closed_loop_tracks_like_the_lockstep_run(held_loop):
+    from launch_runs import compare_with_lockstep
     period = held_loop['period']
-    positions, commands = _loop_rate(held_loop['bag'])
+    bag, config = held_loop['bag'], held_loop['config']
+    # The window: DURATION s from the sample where the sine leaves its offset, the lockstep
+    # run's from its start delay.
+    cmp = compare_with_lockstep(bag, config, 'smc', AXIS, period, DURATION, after=0.0)
+    start = int(cmp.window_start * NS)
+    positions, commands = _loop_rate(bag, start, start + int(DURATION * NS))
     # The graph at HELD_RATE keeps its rate on these machines (issue 10 measured 1 kHz, which
     # it does not hold on 2 cores: that loop is no replica of the lockstep run).
     assert positions >= MIN_RATE * DURATION / period and commands >= MIN_RATE * positions, (
         f'the loop did not run at its {1 / period:g} Hz: {positions} position samples and '
         f'{commands} commands in the {DURATION:g} s window')
-    record = read_bag(held_loop['bag'])
-    rec = record.axes[AXIS]
-    assert rec.controller == CONTROLLER
-    assert record.control_period == pytest.approx(period)
-    finite = np.flatnonzero(np.isfinite(rec.reference_position))
-    assert finite.size, 'no reference recorded'
-    t_ref = float(rec.t[finite[0]])
-    assert float(rec.t[-1]) - t_ref >= DURATION, 'the recording is shorter than the profile'
-    # The window ends DURATION after the profile started (report --t-end): the bag's tail,
-    # after the controller stopped, is left out.
-    shifted = dataclasses.replace(rec, t=np.asarray(rec.t) - t_ref)
-    measured = axis_metrics(shifted, SKIP_START, t_end=DURATION)['max_abs_error_m']
+    assert cmp.controller == CONTROLLER
+    assert cmp.control_period == pytest.approx(period)
+    assert cmp.reference_amplitude == pytest.approx(0.05, abs=1e-3)
+    interrupted = cmp.interruptions(bag, AXIS, held_loop['procs']['smc_controller'].output(),
+                                    HELD_STALE_TIMEOUT)
+    print(f'{cmp.summary()}; {commands} commands; interrupted: {interrupted or "no"}')
+    high = STARVED_RATIO if interrupted else RATIO
+    assert 1.0 / RATIO <= cmp.ratio('max_abs_error_m') <= high, (
+        f'{cmp.summary()}; interrupted: {interrupted or "no"}')
 
-    config = held_loop['config']
+    record = read_bag(bag)
     bench = load_bench(config / 'bench.yaml')
-    profile = from_mapping(ProfileParams, read_ros_params(config / 'reference.yaml',
-                                                          'reference').get('profile', {}))
-    law = make_controller(CONTROLLER, bench, AXIS, config / 'smc_controller.yaml', period)
-    lockstep = run_axis(bench, AXIS, law, profile, DURATION, period)
-    expected = axis_metrics(lockstep, SKIP_START)['max_abs_error_m']
-    print(f'max |e| {measured * 1e3:.3f} mm, lockstep {expected * 1e3:.3f} mm; '
-          f'{positions} samples, {commands} commands')
-    assert expected / RATIO <= measured <= RATIO * expected, (measured, expected)
-
     # The traction axis got no command: neutral valve, only the slow leakage creep of the
     # closed valve, at most as fast as the core plant's over the bag's span.
     traction = record.axes['traction']

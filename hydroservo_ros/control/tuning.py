@@ -233,14 +233,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         metavar='DEG', help='position-loop minimum phase margin [deg]')
     parser.add_argument('--out', type=Path, default=Path('results/linear_tuned.yaml'),
                         help='YAML to write (default: results/linear_tuned.yaml)')
+    from hydroservo_ros.claim import add_force_argument
+    add_force_argument(parser)
 
 
 def run(args: argparse.Namespace) -> int:
     """Run ``tune-linear``; returns the exit code."""
     from hydroservo_ros.control.catalog import linear_params
+    from hydroservo_ros.claim import claim_file, OutputExistsError
 
     require_control()
     try:
+        claim_file(args.out, args.force)
         bench = load_bench_or_default(args.bench)
         base = linear_params(args.config)
         lin = linearize(bench, args.axis, args.valve)
@@ -250,7 +254,7 @@ def run(args: argparse.Namespace) -> int:
                                     integral_time=result.integral_time)
         paper_inner, paper_outer = margins_of(lin, LinearParams(
             velocity_filter_time=base.velocity_filter_time))
-    except (ValueError, ParameterError) as exc:
+    except (ValueError, ParameterError, OutputExistsError) as exc:
         print(f'tune-linear: {exc}', file=sys.stderr)
         return 2
     print(f'Bode tuning of the P-PI cascade, {args.axis} axis linearized at x_v = '

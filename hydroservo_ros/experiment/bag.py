@@ -20,7 +20,8 @@ offset), so ``ros2 bag play`` replays a simulated run exactly as the rig would h
 it:
 
 * per axis and per tick: position, both chamber pressures, load cell (sensor-data QoS: best
-  effort, keep last 5), reference and valve command (reliable, keep last 10);
+  effort, keep last 5) and reference (the same QoS, as the nodes publish it), valve command
+  (reliable, keep last 10);
 * /pump/pressure once per tick, from the first axis' measurement;
 * /diagnostics at 1 Hz: one status per axis, ERROR 'controller fault' when the fault flag was
   set during the second just ended, else OK;
@@ -100,12 +101,12 @@ def _qos(reliable: bool, depth: int, transient_local: bool = False) -> Any:
 
 
 def sensor_qos() -> Any:
-    """Return the rosbags Qos of the sensor topics: best effort, depth 5 (sensor data)."""
+    """Return the rosbags Qos of the sensor topics and references: best effort, depth 5."""
     return _qos(reliable=False, depth=5)
 
 
 def command_qos() -> Any:
-    """Return the rosbags Qos of references, commands, diagnostics: reliable, depth 10."""
+    """Return the rosbags Qos of valve commands and diagnostics: reliable, depth 10."""
     return _qos(reliable=True, depth=10)
 
 
@@ -371,7 +372,7 @@ def _axis_streams(ts: Any, types: messages.MessageTypes, rec: AxisRecord) -> lis
                 _wrench_template(ts, types, frame_load_cell(axis)).serialize(
                     {**stamp, 'fx': zeros, 'fy': zeros, 'fz': meas[:, 4], 'tx': zeros,
                      'ty': zeros, 'tz': zeros})),
-        _Stream(topics.reference(axis), topics.JOINT_STATE, command_qos(), t_ns,
+        _Stream(topics.reference(axis), topics.JOINT_STATE, sensor_qos(), t_ns,
                 _joint_state_template(ts, types, [axis], '', True).serialize(
                     {**stamp, 'position': rec.reference_position,
                      'velocity': rec.reference_velocity})),

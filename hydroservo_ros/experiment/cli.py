@@ -14,7 +14,8 @@
 
 """CLI of ``python -m hydroservo_ros experiment``: one lockstep run on the simulated bench.
 
-Writes ``OUT/bag`` (rosbag2, MCAP by default), ``OUT/metrics.json`` and ``OUT/run.png``.
+Writes ``OUT/bag`` (rosbag2, MCAP by default), ``OUT/metrics.json`` and ``OUT/run.png``; an
+OUT holding any of them is refused before the run unless ``--force`` (:mod:`hydroservo_ros.claim`).
 """
 
 from __future__ import annotations
@@ -27,11 +28,12 @@ import sys
 import time
 
 from hydroservo_ros.analysis.metrics import format_table
+from hydroservo_ros.claim import add_force_argument, claim, OutputExistsError
 from hydroservo_ros.control.registry import best, entries, make_controller
 from hydroservo_ros.experiment.bag import BagError
 from hydroservo_ros.experiment.options import (add_profile_arguments, profile_from_args,
                                                window_start)
-from hydroservo_ros.experiment.outputs import write_outputs
+from hydroservo_ros.experiment.outputs import RUN_OUTPUTS, write_outputs
 from hydroservo_ros.experiment.profiles import check_within_stroke
 from hydroservo_ros.experiment.runner import run_experiment
 from hydroservo_ros.model.measurement import AXES
@@ -55,6 +57,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='bag storage (default: %(default)s)')
     parser.add_argument('--out', type=Path, default=None,
                         help='output directory (default: runs/<time>_<controller>_<profile>)')
+    add_force_argument(parser)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -70,8 +73,7 @@ def run(args: argparse.Namespace) -> int:
                        for axis in axes}
         out = args.out or Path('runs') / (
             f'{datetime.now():%Y%m%d-%H%M%S}_{args.controller}_{args.profile}')
-        if (out / 'bag').exists():
-            raise BagError(f'{out / "bag"} exists already; choose another --out')
+        claim(out, RUN_OUTPUTS, args.force)
         t0 = time.perf_counter()
         record = run_experiment(bench, controllers, profile, args.duration, args.period)
         simulated = time.perf_counter() - t0
@@ -79,7 +81,7 @@ def run(args: argparse.Namespace) -> int:
                                 for k, v in vars(args).items()}
         t_start = window_start(args, profile)
         paths = write_outputs(record, out, args.storage, t_start)
-    except (ParameterError, BagError, ValueError, OSError) as exc:
+    except (ParameterError, BagError, OutputExistsError, ValueError, OSError) as exc:
         print(f'error: {exc}', file=sys.stderr)
         return 2
     metrics = json.loads(paths['metrics'].read_text())

@@ -48,6 +48,7 @@ import sys
 import time
 from typing import Any, Mapping
 
+from hydroservo_ros.claim import add_force_argument, claim, OutputExistsError
 from hydroservo_ros.control.registry import make_controller
 from hydroservo_ros.experiment.profiles import ProfileParams
 from hydroservo_ros.experiment.record import AxisRecord, RunRecord
@@ -238,6 +239,10 @@ def results_document(results: list[CaseResult], bench_source: str, duration: flo
             'runs': runs}
 
 
+#: What ``compare`` writes into its output directory (:mod:`hydroservo_ros.claim`).
+OUTPUTS = ('compare.md', 'compare.json', 'summary_*.png', 'runs')
+
+
 def write_results(results: list[CaseResult], out_dir: Path, bags: bool = True,
                   bench_source: str = 'config/bench.yaml', duration: float = DEFAULT_DURATION,
                   control_period: float = 1e-3) -> dict[str, Path]:
@@ -304,6 +309,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='SMC file (default: config/smc_controller.yaml)')
     parser.add_argument('--no-bags', action='store_true',
                         help='skip the bags (figures, metrics and tables only)')
+    add_force_argument(parser)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -313,6 +319,7 @@ def run(args: argparse.Namespace) -> int:
 
     started = time.time()
     try:
+        claim(args.out, OUTPUTS, args.force)
         bench = load_bench_or_default(args.bench)
         configs = {'linear': args.linear_config, 'smc': args.smc_config,
                    'smc_ff': args.smc_config, 'smc_ff_sigmoid': args.smc_config,
@@ -324,7 +331,7 @@ def run(args: argparse.Namespace) -> int:
         write_results(results, args.out, not args.no_bags,
                       str(args.bench or 'config/bench.yaml'), args.duration,
                       args.control_period)
-    except (ValueError, BagError) as exc:
+    except (ValueError, BagError, OutputExistsError) as exc:
         print(f'compare: {exc}', file=sys.stderr)
         return 2
     print(markdown_table(results))

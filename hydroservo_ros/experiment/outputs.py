@@ -36,6 +36,7 @@ from typing import Any
 import hydroservo_ros
 from hydroservo_ros.analysis.metrics import format_table, jsonable, run_metrics
 from hydroservo_ros.analysis.plots import plot_run
+from hydroservo_ros.claim import add_force_argument, claim, OutputExistsError
 from hydroservo_ros.experiment.bag import BagError, read_bag, write_bag
 from hydroservo_ros.experiment.record import RunRecord
 
@@ -43,6 +44,9 @@ BAG_DIR = 'bag'
 METRICS_FILE = 'metrics.json'
 FIGURE_FILE = 'run.png'
 METRICS_CONFIG = 'metrics_window'   # section of the run configuration holding t_start_s
+#: What ``write_outputs`` owns in its directory; ``report`` owns the last two.
+RUN_OUTPUTS = (BAG_DIR, METRICS_FILE, FIGURE_FILE)
+REPORT_OUTPUTS = (METRICS_FILE, FIGURE_FILE)
 
 
 def metrics_document(record: RunRecord, t_start: float = 0.0,
@@ -203,19 +207,22 @@ def add_report_arguments(parser: argparse.ArgumentParser) -> None:
                         help='end of the metrics window [s], included, after --t-start and '
                              'within the bag: leaves out the tail of a recording, e.g. after '
                              'the controller stopped (default: the end of the bag)')
+    add_force_argument(parser)
 
 
 def run_report(args: argparse.Namespace) -> int:
     """Run ``report`` from parsed arguments: print the metrics table.
 
     Returns:
-        0 on success, 2 (argparse's code for a usage error) when the bag cannot be read or
-        the window does not fit it (message on stderr).
+        0 on success, 2 (argparse's code for a usage error) when the bag cannot be read, the
+        window does not fit it or an earlier report is in the way without ``--force``
+        (message on stderr).
     """
     out = default_report_dir(args.bag) if args.out is None else args.out
     try:
+        claim(out, REPORT_OUTPUTS, getattr(args, 'force', False))
         metrics = report(args.bag, out, args.t_start, getattr(args, 't_end', None))
-    except (BagError, WindowError) as err:
+    except (BagError, WindowError, OutputExistsError) as err:
         print(f'error: {err}', file=sys.stderr)
         return 2
     print(format_table(metrics))

@@ -49,6 +49,7 @@ import sys
 import textwrap
 from typing import Any, Mapping
 
+from hydroservo_ros.claim import add_force_argument, claim, OutputExistsError
 from hydroservo_ros.control.base import KernelController
 from hydroservo_ros.control.registry import best, entries, make_controller
 from hydroservo_ros.experiment.batch import BatchResult, run_batch
@@ -437,6 +438,10 @@ def worst_yaml(result: SweepResult, controller: str, metric: str = 'max_abs_erro
     return to_commented_yaml(bench, NODE_NAME, '\n'.join(lines))
 
 
+#: What ``sweep`` writes into its output directory (:mod:`hydroservo_ros.claim`).
+OUTPUTS = ('sweep.md', 'sweep.json', 'sweep.png', 'worst_*.yaml')
+
+
 def write_outputs(result: SweepResult, out: Path, plot_kind: str = 'box',
                   command: str = '') -> dict[str, Path]:
     """Write sweep.md, sweep.json, sweep.png and worst_<controller>.yaml into ``out``."""
@@ -516,6 +521,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--no-progress', action='store_true', help='no progress bar')
     parser.add_argument('--out', type=Path, default=None,
                         help='output directory (default: runs/<time>_sweep)')
+    add_force_argument(parser)
     add_cluster_arguments(parser)
 
 
@@ -536,6 +542,9 @@ def run(args: argparse.Namespace) -> int:
                                            args.period) for n in names}
         t_start = window_start(args, profile)
         with executor or contextlib.nullcontext():
+            # After the checks of the inputs, before the runs: an error leaves earlier outputs.
+            out = claim(args.out or Path('runs') / f'{datetime.now():%Y%m%d-%H%M%S}_sweep',
+                        OUTPUTS, args.force)
             progress = Progress((args.n + 1) * len(names), 'sweep', not args.no_progress)
             try:
                 result = run_sweep(variants, controllers, profile, args.duration, args.period,
@@ -543,9 +552,8 @@ def run(args: argparse.Namespace) -> int:
                                    executor=executor)
             finally:
                 progress.close()
-        out = args.out or Path('runs') / f'{datetime.now():%Y%m%d-%H%M%S}_sweep'
         paths = write_outputs(result, out, args.plot, command)
-    except (ClusterError, ParameterError, ValueError, OSError) as exc:
+    except (ClusterError, ParameterError, OutputExistsError, ValueError, OSError) as exc:
         print(f'sweep: {exc}', file=sys.stderr)
         return 2
     print(markdown_table(result))

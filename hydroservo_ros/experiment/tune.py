@@ -56,6 +56,7 @@ import sys
 import textwrap
 from typing import Any, Sequence
 
+from hydroservo_ros.claim import add_force_argument, claim, OutputExistsError
 from hydroservo_ros.control.base import KernelController
 from hydroservo_ros.control.catalog import ROS_BUILTIN_KEYS
 from hydroservo_ros.experiment.batch import run_batch
@@ -392,6 +393,10 @@ def _metrics_table(before: Evaluation, after: Evaluation, robust: bool) -> str:
     return '\n'.join(lines)
 
 
+#: What ``tune`` writes into its output directory (:mod:`hydroservo_ros.claim`).
+OUTPUTS = ('tuned_*.yaml', 'tune.json')
+
+
 def _tuned_and_written(args: argparse.Namespace, problem: Problem, best: Evaluation,
                        before: Evaluation, bench: BenchParams, profile: ProfileParams,
                        t_start: float, source: Path | None, gains: Sequence[str],
@@ -400,7 +405,7 @@ def _tuned_and_written(args: argparse.Namespace, problem: Problem, best: Evaluat
 
     The evaluation is of the file read back (what the node will run).
     """
-    out = args.out or Path('runs') / f'{datetime.now():%Y%m%d-%H%M%S}_tune_{args.controller}'
+    out = args.out
     out.mkdir(parents=True, exist_ok=True)
     if source is None and args.controller in CONFIG_FILES:
         source = default_config_path(CONFIG_FILES[args.controller])
@@ -471,6 +476,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--no-progress', action='store_true', help='no progress bar')
     parser.add_argument('--out', type=Path, default=None,
                         help='output directory (default: runs/<time>_tune_<controller>)')
+    add_force_argument(parser)
     add_cluster_arguments(parser)
 
 
@@ -494,6 +500,9 @@ def run(args: argparse.Namespace) -> int:
         gains = args.gains or DEFAULT_GAINS[args.controller]
         executor = executor_from_args(args)
         with executor or contextlib.nullcontext():
+            # After the checks of the inputs, before the runs: an error leaves earlier outputs.
+            args.out = claim(args.out or Path('runs') / f'{datetime.now():%Y%m%d-%H%M%S}_tune_'
+                             f'{args.controller}', OUTPUTS, args.force)
             problem = Problem(base, gains, benches, profile, args.duration, args.period,
                               args.axis, t_start, args.span, args.threads or None, executor,
                               BenchSource.of(variants, bench))
@@ -509,7 +518,7 @@ def run(args: argparse.Namespace) -> int:
             written = _tuned_and_written(args, problem, best, before, bench, profile, t_start,
                                          source, gains, constraints)
         path, best, out = written
-    except (ClusterError, ParameterError, ValueError, OSError) as exc:
+    except (ClusterError, ParameterError, OutputExistsError, ValueError, OSError) as exc:
         print(f'tune: {exc}', file=sys.stderr)
         return 2
     print(_metrics_table(before, best, args.robust > 0))

@@ -28,6 +28,7 @@ from pathlib import Path
 import sys
 from typing import Sequence
 
+from hydroservo_ros.claim import add_force_argument, claim_file, OutputExistsError
 from hydroservo_ros.experiment.bag import BagError, read_bag
 from hydroservo_ros.identification.fit import (CHANNELS, DEFAULT_FIT, format_report, GROUPS,
                                                identify, PARAMETERS, Recording, Result, score,
@@ -72,6 +73,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='figure path (default: --out with .png)')
     parser.add_argument('--report', type=Path, default=None,
                         help='JSON report path (default: --out with .json)')
+    add_force_argument(parser)
 
 
 def load_recordings(paths: Sequence[Path], axis: str | None,
@@ -158,6 +160,10 @@ def _short(path: Path | str) -> str:
 def run(args: argparse.Namespace) -> int:
     """Identify, write the bench file, report and figure; returns the exit code."""
     try:
+        report = args.report or args.out.with_suffix('.json')
+        figure_path = args.figure or args.out.with_suffix('.png')
+        for path in (args.out, report, figure_path):
+            claim_file(path, args.force)
         start = load_bench(args.bench)
         axis, recordings = load_recordings(args.bags, args.axis, args.t_start)
         _, held_out = (load_recordings(args.validate, axis, args.t_start) if args.validate
@@ -174,15 +180,14 @@ def run(args: argparse.Namespace) -> int:
                                    for r in held_out},
                     'start': {r.name: score(start, axis, r, horizon) for r in held_out}}
         out = write_bench(result.bench, args.out, bench_header(result, args.bags))
-        report = args.report or args.out.with_suffix('.json')
         report.write_text(json.dumps({'bags': [str(b) for b in args.bags],
                                       'validation_bags': [str(b) for b in args.validate],
                                       'fit': args.fit, **result.to_dict()}, indent=2))
         figure = plot_fit(result.bench, start, axis,
                           [(f'fit: {_short(r.name)}', r) for r in recordings[:1]]
                           + [(f'validation: {_short(r.name)}', r) for r in held_out[:1]],
-                          args.horizon, args.figure or args.out.with_suffix('.png'))
-    except (ParameterError, BagError, ValueError, OSError) as exc:
+                          args.horizon, figure_path)
+    except (ParameterError, BagError, OutputExistsError, ValueError, OSError) as exc:
         print(f'error: {exc}', file=sys.stderr)
         return 2
     print(format_report(result))

@@ -27,8 +27,14 @@ Parameters
     :func:`hydroservo_ros.params.load_split` reads the same file without ROS.
 
 QoS (the table of :mod:`hydroservo_ros.topics`)
-    Sensor topics: ``qos_profile_sensor_data`` (best effort, keep last 5) on both ends.
-    References, valve commands and /diagnostics: reliable, volatile, keep last 10.
+    Sensor topics and references: ``qos_profile_sensor_data`` (best effort, keep last 5) on
+    both ends. A reference is a stream at the control rate where only the newest sample
+    matters: as a reliable topic, one sample lost in transport held the later ones back until
+    its repair, and a controller saw its reference stall for 0.3-0.4 s (twice in 13 runs of
+    the 100 Hz loop) and went neutral while the reference node kept publishing.
+    Valve commands and /diagnostics: reliable, volatile, keep last 10 (a controller's final
+    neutral command is acknowledged; the plant's and the bridge's command timeout covers a
+    late one).
     /hydroservo/config: reliable, transient local, keep last 1 ("latched"); its subscribers
     keep the last 100, one per publishing node.
 
@@ -94,7 +100,9 @@ import yaml
 
 #: Sensor topics, both ends: best effort, keep last 5.
 SENSOR_QOS = qos_profile_sensor_data
-#: References, valve commands: reliable, volatile, keep last 10.
+#: References: the sensor-data QoS (see the module docstring).
+REFERENCE_QOS = SENSOR_QOS
+#: Valve commands: reliable, volatile, keep last 10.
 COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                          reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.VOLATILE)
@@ -131,6 +139,8 @@ def qos_for(topic: str, subscriber: bool = False) -> QoSProfile:
     if topic in topics.sensor_topics(AXES) or topic.endswith(('/position', '/pressure/bottom',
                                                               '/pressure/rod', '/load_cell')):
         return SENSOR_QOS
+    if topic.endswith('/reference'):
+        return REFERENCE_QOS
     return COMMAND_QOS
 
 

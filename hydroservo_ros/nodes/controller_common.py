@@ -82,7 +82,7 @@ from hydroservo_ros.control.timing import TimingLimits, TimingMonitor
 from hydroservo_ros.model.measurement import AxisMeasurement, Reference
 from hydroservo_ros.nodes.common import (BenchNode, COMMAND_QOS, ConfigPublisher,
                                          DiagnosticsPublisher, now_ns, NS_PER_S,
-                                         ParameterGroups, SENSOR_QOS)
+                                         ParameterGroups, REFERENCE_QOS, SENSOR_QOS)
 from hydroservo_ros.nodes.options import CONTROLLER_READ_ONLY, ControllerNodeOptions
 from std_msgs.msg import Float64
 
@@ -168,7 +168,7 @@ class ControllerNode(BenchNode):
         self.create_subscription(WrenchStamped, topics.load_cell(axis), self._on_load_cell,
                                  SENSOR_QOS)
         self.create_subscription(JointState, topics.reference(axis), self._on_reference,
-                                 COMMAND_QOS)
+                                 REFERENCE_QOS)
         self._diagnostics = DiagnosticsPublisher(self)
         self._config = ConfigPublisher(self)
         self._make_timers()

@@ -20,9 +20,10 @@
 The bag is what ``ros2 bag record -s mcap`` writes (metadata.yaml plus one .mcap or .db3
 file, rosbag2 format version 9): messages are received serialized (``raw=True``) and written
 unchanged, stamped with the receive time, each topic with the QoS its publishers offer
-(sensor topics best effort, commands reliable, /hydroservo/config transient local) so that
-``ros2 bag play`` republishes them the same way. ``python -m hydroservo_ros report`` reads
-this bag and one written by ``ros2 bag record`` alike.
+(sensor topics and references best effort, valve commands reliable, /hydroservo/config
+transient local) so that ``ros2 bag play`` republishes them the same way.
+``python -m hydroservo_ros report`` reads this bag and one written by ``ros2 bag record``
+alike.
 
 The run's configuration is embedded twice: every node of the package publishes its own
 parameters on the latched /hydroservo/config; the recorder writes each such message as it
@@ -75,7 +76,7 @@ from hydroservo_ros.nodes.options import RECORDER_READ_ONLY, RecorderParams
 from hydroservo_ros.params import ParameterError
 from rclpy.event_handler import QoSSubscriptionEventType
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
-from rclpy.qos import HistoryPolicy, QoSProfile
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 import yaml
 
 NODE_NAME = RECORDER
@@ -120,7 +121,7 @@ def bag_qos(topic: str) -> Any:
     """Return the rosbags Qos its publishers offer on ``topic`` (for ``ros2 bag play``)."""
     if topic == topics.CONFIG:
         return bag.latched_qos()
-    if topic in topics.sensor_topics(AXES):
+    if qos_for(topic).reliability == ReliabilityPolicy.BEST_EFFORT:
         return bag.sensor_qos()
     return bag.command_qos()
 

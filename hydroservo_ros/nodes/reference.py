@@ -41,10 +41,9 @@ from typing import Any
 from hydroservo_ros import messages, topics
 from hydroservo_ros.experiment.profiles import evaluate, guarded
 from hydroservo_ros.model.parameters import load_bench
-from hydroservo_ros.nodes.common import (BenchNode, COMMAND_QOS, ConfigPublisher,
-                                         DiagnosticsPublisher, now_ns, NS_PER_S,
-                                         ParameterGroups, REFERENCE, run, SENSOR_QOS,
-                                         set_stamp)
+from hydroservo_ros.nodes.common import (BenchNode, ConfigPublisher, DiagnosticsPublisher,
+                                         now_ns, NS_PER_S, ParameterGroups, REFERENCE,
+                                         REFERENCE_QOS, run, SENSOR_QOS, set_stamp)
 from hydroservo_ros.nodes.options import REFERENCE_READ_ONLY, ReferenceNodeParams
 from hydroservo_ros.params import flatten, ParameterError
 
@@ -81,7 +80,7 @@ class ReferenceNode(BenchNode):
         from std_msgs.msg import Header
         self._msg = JointState(header=Header(frame_id=''), name=[self.axis], position=[0.0],
                                velocity=[0.0], effort=[])
-        self._pub = self.create_publisher(JointState, topics.reference(self.axis), COMMAND_QOS)
+        self._pub = self.create_publisher(JointState, topics.reference(self.axis), REFERENCE_QOS)
         self._position_sub = self.create_subscription(
             JointState, topics.position(self.axis), self._on_position, SENSOR_QOS)
         self._diagnostics = DiagnosticsPublisher(self)
