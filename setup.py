@@ -37,6 +37,7 @@ setup(
         'python-can>=4.3',
         'cantools>=39.0',
         'rosbags>=0.11',
+        'tqdm>=4.60',
     ],
     extras_require={
         # The flake8 plugins a ROS 2 dev machine has, so test_style checks what ament_flake8

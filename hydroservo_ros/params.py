@@ -233,8 +233,11 @@ def read_ros_params(path: str | Path, node_name: str) -> dict[str, Any]:
     path = Path(path)
     try:
         doc = yaml.safe_load(path.read_text())
-    except (OSError, yaml.YAMLError) as exc:
-        raise ParameterError(f'cannot read parameter file {path}: {exc}') from exc
+    except OSError as exc:
+        raise ParameterError(f'{path}: cannot read the parameter file: '
+                             f'{exc.strerror or exc}') from exc
+    except yaml.YAMLError as exc:
+        raise ParameterError(f'{path}: not valid YAML: {exc}') from exc
     if not isinstance(doc, Mapping):
         raise ParameterError(f'{path}: not a ROS parameter file (expected "{node_name}: '
                              'ros__parameters: ...")')
@@ -256,8 +259,9 @@ def read_ros_params(path: str | Path, node_name: str) -> dict[str, Any]:
 
 def load_params(cls: type[T], path: str | Path, node_name: str) -> T:
     """Load and validate dataclass ``cls`` from the ROS params file section ``node_name``."""
+    data = read_ros_params(path, node_name)   # its errors name the file already
     try:
-        return from_mapping(cls, read_ros_params(path, node_name))
+        return from_mapping(cls, data)
     except ParameterError as exc:
         raise ParameterError(f'{path}: {exc}') from None
 
@@ -288,8 +292,8 @@ def split_mapping(data: Mapping[str, Any], *classes: type) -> list[dict[str, Any
 
 def load_split(path: str | Path, node_name: str, *classes: type) -> list[Any]:
     """Load the section ``node_name`` of a ROS params file into several dataclasses."""
+    data = read_ros_params(path, node_name)   # its errors name the file already
     try:
-        data = read_ros_params(path, node_name)
         return [from_mapping(cls, part) for cls, part in
                 zip(classes, split_mapping(data, *classes))]
     except ParameterError as exc:

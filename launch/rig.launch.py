@@ -21,6 +21,8 @@ The same arguments as sim.launch.py (``--show-args``), with the CAN bridge in pl
 plant_sim, plus:
 
 * ``bridge_params``: the bridge's parameter file (empty: <config_dir>/can_bridge.yaml);
+* ``interface``, ``channel``: the python-can interface and channel of the bus (empty: the
+  bridge file's, socketcan can0), e.g. ``channel:=can1``;
 * ``auto_configure`` (default true): emit the lifecycle ``configure`` transition at start;
 * ``auto_activate`` (default true): ``activate`` once the bridge has *configured* (only the
   configuring -> inactive transition triggers it, so a later ``ros2 lifecycle set
@@ -57,9 +59,30 @@ sim = _load_sim_launch()
 
 ARGUMENTS = sim.ARGUMENTS + (
     ('bridge_params', '', 'can_bridge parameter file (empty: <config_dir>/can_bridge.yaml)'),
+    ('interface', '', "python-can interface of the bus (empty: the bridge file's)"),
+    ('channel', '', "CAN channel, e.g. can1 (empty: the bridge file's)"),
     ('auto_configure', 'true', 'configure the can_bridge lifecycle node at start'),
     ('auto_activate', 'true', 'activate the can_bridge once it has configured'),
 )
+
+
+def bridge_parameters(context, params_file: str):
+    """Return the bridge's parameters: its file, or with ``interface``/``channel`` one dict.
+
+    As a dict (the file's section with the two applied) a relative ``dbc_file`` is made
+    absolute against the file's directory, where the bridge would have looked for it.
+    """
+    overrides = {name: LaunchConfiguration(name).perform(context).strip()
+                 for name in ('interface', 'channel')}
+    overrides = {name: value for name, value in overrides.items() if value}
+    if not overrides:
+        return params_file
+    params = sim.node_parameters(params_file, 'can_bridge', overrides)
+    dbc = params.get('dbc_file', '')
+    local = os.path.join(os.path.dirname(os.path.abspath(params_file)), dbc)
+    if dbc and not os.path.isabs(dbc) and os.path.exists(local):
+        params['dbc_file'] = local
+    return params
 
 
 def bridge_actions(context, directory: str) -> list:
@@ -71,7 +94,8 @@ def bridge_actions(context, directory: str) -> list:
     params_file = (LaunchConfiguration('bridge_params').perform(context).strip()
                    or os.path.join(directory, 'can_bridge.yaml'))
     bridge = LifecycleNode(package=sim.PACKAGE, executable='can_bridge', name='can_bridge',
-                           namespace='', output='screen', parameters=[params_file])
+                           namespace='', output='screen',
+                           parameters=[bridge_parameters(context, params_file)])
     actions = []
     if sim.flag(context, 'auto_activate'):
         actions.append(RegisterEventHandler(OnStateTransition(

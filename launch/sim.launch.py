@@ -21,7 +21,9 @@ Arguments (``ros2 launch hydroservo_ros sim.launch.py --show-args``):
 
 * ``controller``: linear | smc; ``variant``: classic | feedforward | sigmoid (smc only);
 * ``axis``: compression | traction, the axis the reference and the controller drive (the
-  plant simulates both; the other axis gets no command and holds neutral);
+  plant simulates both; the other axis gets no command and holds neutral) | both: a
+  reference and a controller per axis, named ``reference_<axis>`` and
+  ``<controller>_controller_<axis>``;
 * ``profile``: hold | step | sine | trapezoid | excite (``profile.kind`` of the reference node; the
   other profile keys come from config/reference.yaml);
 * ``record``: true to record the bench topics; ``recorder``: node (the rosbags recorder
@@ -53,7 +55,8 @@ PROFILES = ('hold', 'step', 'sine', 'trapezoid', 'excite')
 ARGUMENTS = (
     ('controller', 'smc', 'position controller: linear | smc'),
     ('variant', 'sigmoid', 'sliding-mode variant (smc only): classic | feedforward | sigmoid'),
-    ('axis', 'compression', 'axis driven by the reference and the controller'),
+    ('axis', 'compression', 'axis driven by the reference and the controller: compression | '
+                            'traction | both (a reference and a controller per axis)'),
     ('profile', 'sine', 'reference profile: hold | step | sine | trapezoid | excite'),
     ('record', 'false', 'record the bench topics: true | false'),
     ('recorder', 'node', 'how to record: node (rosbags recorder node) | ros2bag'),
@@ -126,24 +129,33 @@ def recording_actions(context, directory: str) -> list:
 
 
 def controller_actions(context, directory: str) -> list:
-    """Return the reference and controller nodes for the chosen axis, controller, profile."""
+    """Return the reference and controller nodes for the chosen axis, controller, profile.
+
+    With ``axis:=both`` one reference and one controller per axis, their node names suffixed
+    with the axis (the parameters come as one dict, so the file's section name still fits).
+    """
     controller = choice(context, 'controller', CONTROLLERS)
-    axis = choice(context, 'axis', AXES)
+    axis = choice(context, 'axis', AXES + ('both',))
     profile = choice(context, 'profile', PROFILES)
     params_file = (LaunchConfiguration('controller_params').perform(context).strip()
                    or os.path.join(directory, f'{controller}_controller.yaml'))
-    overrides = {'axis': axis}
-    if controller == 'smc':
-        overrides['variant'] = choice(context, 'variant', VARIANTS)
-    name = f'{controller}_controller'
-    reference = node_parameters(os.path.join(directory, 'reference.yaml'), 'reference',
-                                {'axis': axis, 'profile': {'kind': profile}})
-    return [
-        Node(package=PACKAGE, executable='reference', name='reference', output='screen',
-             parameters=[reference]),
-        Node(package=PACKAGE, executable=name, name=name, output='screen',
-             parameters=[node_parameters(params_file, name, overrides)]),
-    ]
+    executable = f'{controller}_controller'
+    actions = []
+    for one in AXES if axis == 'both' else (axis,):
+        suffix = f'_{one}' if axis == 'both' else ''
+        overrides = {'axis': one}
+        if controller == 'smc':
+            overrides['variant'] = choice(context, 'variant', VARIANTS)
+        reference = node_parameters(os.path.join(directory, 'reference.yaml'), 'reference',
+                                    {'axis': one, 'profile': {'kind': profile}})
+        actions += [
+            Node(package=PACKAGE, executable='reference', name=f'reference{suffix}',
+                 output='screen', parameters=[reference]),
+            Node(package=PACKAGE, executable=executable, name=f'{executable}{suffix}',
+                 output='screen',
+                 parameters=[node_parameters(params_file, executable, overrides)]),
+        ]
+    return actions
 
 
 def plant_actions(context, directory: str) -> list:

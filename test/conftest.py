@@ -56,6 +56,18 @@ def pytest_configure(config: pytest.Config) -> None:
         config.addinivalue_line('markers', f'{mark}: ament {mark} test')
 
 
+def pytest_runtest_logstart(nodeid: str, location: Any) -> None:
+    """Append the id of each test as it starts to $HYDROSERVO_TEST_TRACE (CI sets it).
+
+    A crash of the pytest process (a segfault in a middleware library) prints no report;
+    the file's last line then names the test it happened in.
+    """
+    path = os.environ.get('HYDROSERVO_TEST_TRACE')
+    if path:
+        with open(path, 'a', encoding='utf-8') as trace:
+            trace.write(nodeid + '\n')
+
+
 def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
     """Stop the ros2 daemon of this session's domain, if a CLI test started one."""
     ros2 = os.path.join(os.path.dirname(sys.executable), 'ros2')

@@ -154,3 +154,17 @@ def test_report_t_end_must_be_a_number(tmp_path, capsys):
         main(['report', str(tmp_path / 'bag'), '--t-end', 'soon'])
     assert info.value.code == 2
     assert '--t-end' in capsys.readouterr().err
+
+
+def test_a_missing_file_is_named_once(tmp_path, capsys):
+    missing = tmp_path / 'nope.yaml'
+    assert main(['experiment', '--bench', str(missing), '--out', str(tmp_path / 'x')]) == 2
+    err = capsys.readouterr().err
+    assert err.count(str(missing)) == 1 and 'No such file or directory' in err, err
+
+
+def test_tune_gains_lists_only_numeric_parameters(tmp_path, capsys):
+    assert main(['tune', '--gains', 'variant', '--out', str(tmp_path / 'tuned')]) == 2
+    choices = capsys.readouterr().err.split('choose among ')[1].strip().split(', ')
+    assert 'kp' in choices and 'epsilon' in choices
+    assert not {'variant', 'h_ratio', 'deadzone', 'st_discretization'} & set(choices), choices

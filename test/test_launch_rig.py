@@ -65,12 +65,17 @@ RMS_RATIO = (1 / 2, 5.0)
 
 
 def _bridge_config(config: Path) -> Path:
-    """Point can_bridge.yaml of ``config`` at the multicast bus, at the test's rates."""
+    """Set the test's rates in can_bridge.yaml of ``config``.
+
+    The bus stays the shipped one (socketcan can0, absent in the namespace): the emulator's
+    ``--interface``/``--channel`` and the launch's ``interface:=``/``channel:=`` point both
+    ends at the multicast group, so the bridge reaches the bus only through the arguments.
+    """
     path = config / 'can_bridge.yaml'
     doc = yaml.safe_load(path.read_text())
     bridge = doc['can_bridge']['ros__parameters']
-    bridge.update(interface='udp_multicast', channel=GROUP, command_rate_hz=COMMAND_RATE,
-                  command_timeout=0.2, sensor_timeout=0.3)
+    assert (bridge['interface'], bridge['channel']) == ('socketcan', 'can0')
+    bridge.update(command_rate_hz=COMMAND_RATE, command_timeout=0.2, sensor_timeout=0.3)
     doc['rig_emulator']['ros__parameters'].update(sensor_rate_hz=RATE, command_timeout=0.3)
     path.write_text(yaml.safe_dump(doc, sort_keys=False))
     return path
@@ -81,13 +86,15 @@ def test_rig_launch_closes_the_loop_over_can(ros_package, ros2_cli, processes, t
     bridge_params = _bridge_config(config)
     prefix = ('ip', 'netns', 'exec', netns)
     rig = processes([*prefix, sys.executable, '-m', 'hydroservo_ros', 'rig-emulator',
-                     '--config', str(bridge_params), '--bench', str(config / 'bench.yaml')])
+                     '--config', str(bridge_params), '--bench', str(config / 'bench.yaml'),
+                     '--interface', 'udp_multicast', '--channel', GROUP])
     assert rig.wait_for_output('rig-emulator on', timeout=120.0), rig.output()
     bag = tmp_path / 'bag'
     run = LaunchRun(processes, 'rig.launch.py', {
         'controller': 'smc', 'axis': 'compression', 'profile': 'hold', 'record': 'true',
         'recorder': 'node', 'bag': str(bag), 'config_dir': str(config),
-        'bridge_params': str(bridge_params)}, prefix=prefix)
+        'bridge_params': str(bridge_params), 'interface': 'udp_multicast',
+        'channel': GROUP}, prefix=prefix)
     run.wait_for('control resumed', timeout=240.0)
     ready = time.monotonic()
     restarted = run.start_profile('sine')

@@ -120,3 +120,34 @@ def test_sim_launch_tracks_like_lockstep(ros_package, ros2_cli, processes, tmp_p
         assert low <= cmp.ratio(key) <= (high if regular else starved), (
             f'{key} ({"kept its rate" if regular else "starved"}): {cmp.summary()}; '
             f'interrupted: {interrupted or "no"}')
+
+
+def test_sim_launch_drives_both_axes(ros_package, ros2_cli, processes, tmp_path):
+    """``axis:=both``: a reference and a controller per axis; each axis follows its step."""
+    from hydroservo_ros.experiment.bag import read_bag
+    import numpy as np
+    config = write_config(tmp_path / 'config', RATE, REFERENCE_RATE, STALE_TIMEOUT, 1.0)
+    bag = tmp_path / 'bag'
+    run = LaunchRun(processes, 'sim.launch.py', {
+        'controller': 'smc', 'axis': 'both', 'profile': 'step', 'record': 'true',
+        'recorder': 'node', 'bag': str(bag), 'config_dir': str(config)})
+    for axis in ('compression', 'traction'):
+        run.wait_for(f'[smc_controller_{axis}]: inputs fresh and finite for 0.1 s',
+                     timeout=240.0)
+    time.sleep(6.0)   # the step comes 1 s after the references' start, settles within 2 s
+    code = run.stop()
+    output = run.output()
+    assert code == 0, f'ros2 launch exited with {code}\n{output[-4000:]}'
+    check_clean_exits(output, {'recorder', 'plant_sim', 'reference', 'smc_controller'})
+    # Six processes (two references, two controllers), each reported its clean exit.
+    assert output.count('process started with pid') == 6, output[-4000:]
+    assert output.count('process has finished cleanly') == 6, output[-4000:]
+    record = read_bag(bag)
+    for axis in ('compression', 'traction'):
+        rec = record.axes[axis]
+        assert rec.controller == CATALOG['smc'], axis
+        ref, x = np.asarray(rec.reference_position), np.asarray(rec.position)
+        moved = np.isfinite(ref) & (ref > np.nanmin(ref) + 0.04)
+        assert moved.any(), f'{axis}: the step reference never came'
+        assert np.ptp(x) > 0.04, f'{axis}: the position did not follow the 50 mm step'
+        assert abs(ref[-1] - x[-1]) < 2e-3, (axis, ref[-1], x[-1])

@@ -17,6 +17,7 @@
 import argparse
 import json
 import math
+import re
 
 from hydroservo_ros.__main__ import main
 from hydroservo_ros.analysis.metrics import axis_metrics
@@ -156,7 +157,32 @@ def test_sweep_writes_its_outputs(cli_sweep, capsys):
             assert s['p95'] == pytest.approx(np.percentile(values, 95), rel=1e-12)
             assert s['worst'] == pytest.approx(values.max(), rel=1e-12)
     md = (out / 'sweep.md').read_text()
-    assert '| smc_ff_sigmoid | max |e| [mm] |' in md and 'median' in md and 'p95' in md
+    assert '| smc_ff_sigmoid | max \\|e\\| [mm] |' in md and 'median' in md and 'p95' in md
+
+
+def _markdown_tables(text):
+    """Return the tables of a Markdown text, each a list of rows of cells (GFM rules)."""
+    tables, rows = [], []
+    for line in text.splitlines() + ['']:
+        if line.startswith('|'):
+            # A cell ends at a pipe that is not escaped; the outer pipes open and close the row.
+            rows.append([c.strip() for c in re.split(r'(?<!\\)\|', line)[1:-1]])
+        elif rows:
+            tables.append(rows)
+            rows = []
+    return tables
+
+
+def test_sweep_md_tables_parse_with_one_cell_per_column(cli_sweep):
+    _, out = cli_sweep
+    tables = _markdown_tables((out / 'sweep.md').read_text())
+    assert tables, 'sweep.md has no table'
+    for rows in tables:
+        header, rule, *body = rows
+        assert all(re.fullmatch(r':?-+:?', c) for c in rule), rule
+        assert body and all(len(r) == len(header) == len(rule) for r in body), rows
+    labels = {r[1] for r in tables[0][2:]}
+    assert r'max \|e\| [mm]' in labels, labels
 
 
 def test_sweep_metrics_match_independent_lockstep_runs(cli_sweep):

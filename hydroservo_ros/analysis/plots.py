@@ -82,9 +82,29 @@ def _finite_any(values: np.ndarray) -> bool:
     return bool(np.isfinite(values).any())
 
 
-def _plot_axis(col: Sequence[Any], rec: AxisRecord, deadzone: tuple[float, float] | None
-               ) -> None:
+def _mark_window(col: Sequence[Any], t: np.ndarray,
+                 window: tuple[float, float | None]) -> None:
+    """Grey the parts of every row outside the metrics window [t_start, t_end]."""
+    if not t.size:
+        return
+    start, end = window
+    first, last = float(t[0]), float(t[-1])
+    for i, ax in enumerate(col):
+        label = None
+        if start > first:
+            label = f'outside the metrics window (t >= {start:g} s)' if i == 1 else None
+            ax.axvspan(first, start, color='0.85', alpha=0.5, lw=0, label=label, zorder=0)
+        if end is not None and end < last:
+            ax.axvspan(end, last, color='0.85', alpha=0.5, lw=0, zorder=0,
+                       label=None if label or i != 1 else 'outside the metrics window')
+    col[0].set_xlim(first, last)
+
+
+def _plot_axis(col: Sequence[Any], rec: AxisRecord, deadzone: tuple[float, float] | None,
+               window: tuple[float, float | None] | None = None) -> None:
     t = np.asarray(rec.t, dtype=np.float64)
+    if window is not None:
+        _mark_window(col, t, window)
     ax_pos, ax_err, ax_cmd, ax_p = col
     ax_pos.set_title(f'{rec.name} ({rec.controller})')
     if _finite_any(rec.reference_position):
@@ -120,17 +140,25 @@ def _plot_axis(col: Sequence[Any], rec: AxisRecord, deadzone: tuple[float, float
     if not ax_p.lines:
         ax_p.text(0.5, 0.5, 'no pressure data', transform=ax_p.transAxes, ha='center',
                   va='center', color='0.5')
+    else:
+        # Headroom above the traces for a one-row legend, so that it covers none of them.
+        low, high = ax_p.get_ylim()
+        ax_p.set_ylim(low, high + 0.3 * (high - low))
     ax_p.set_ylabel('pressure [bar abs]')
     ax_p.set_xlabel('time [s]')
     for ax in col:
         ax.grid(True, lw=0.4, alpha=0.6)
         if ax.get_legend_handles_labels()[0]:
-            ax.legend(loc='best', fontsize='small')
+            if ax is ax_p:
+                ax.legend(loc='upper center', ncol=3, fontsize='small')
+            else:
+                ax.legend(loc='best', fontsize='small')
 
 
 def plot_run(record: RunRecord, path: str | Path, title: str | None = None,
              axes: Iterable[str] | None = None,
-             deadzones: Mapping[str, tuple[float, float]] | None = None) -> Path:
+             deadzones: Mapping[str, tuple[float, float]] | None = None,
+             window: tuple[float, float | None] | None = None) -> Path:
     """Write the report figure of a run: one column per axis, four rows.
 
     Rows: (a) reference and measured position [mm], (b) tracking error [mm], (c) valve
@@ -143,6 +171,8 @@ def plot_run(record: RunRecord, path: str | Path, title: str | None = None,
             whose column title names it).
         axes: Names of the axes to draw; None for all.
         deadzones: (d_z-, d_z+) per axis; None to look them up in ``record.config``.
+        window: The metrics window (t_start, t_end or None) [s]; the times outside it are
+            greyed. None: no window drawn.
 
     Returns:
         The PNG path.
@@ -161,7 +191,7 @@ def plot_run(record: RunRecord, path: str | Path, title: str | None = None,
     grid = fig.subplots(4, len(names), sharex='col', squeeze=False)
     for j, name in enumerate(names):
         deadzone = (deadzones or {}).get(name) or _find_deadzone(record.config, name)
-        _plot_axis(grid[:, j], record.axes[name], deadzone)
+        _plot_axis(grid[:, j], record.axes[name], deadzone, window)
     if title is None and len(names) > 1:
         title = ' | '.join(f'{n}: {record.axes[n].controller}' for n in names)
     if title:   # one axis: its column title already names the axis and the controller
@@ -169,22 +199,35 @@ def plot_run(record: RunRecord, path: str | Path, title: str | None = None,
     return _save(fig, path)
 
 
-def _rms_mm(rec: AxisRecord) -> float:
-    e = np.asarray(rec.error, dtype=np.float64)
+def _rms_mm(rec: AxisRecord, t_start: float = 0.0) -> float:
+    e = np.asarray(rec.error, dtype=np.float64)[np.asarray(rec.t) >= t_start]
     e = e[np.isfinite(e)]
     return float(np.sqrt(np.mean(e ** 2)) * _MM) if e.size else math.nan
 
 
+def _total_variation(rec: AxisRecord) -> float:
+    u = np.asarray(rec.command, dtype=np.float64)
+    return float(np.nansum(np.abs(np.diff(u)))) if u.size > 1 else 0.0
+
+
 def plot_comparison(records: Mapping[str, AxisRecord], path: str | Path,
-                    title: str | None = None) -> Path:
+                    title: str | None = None, t_start: float = 0.0,
+                    zoom_after: float | None = None) -> Path:
     """Write a figure comparing several runs of one axis (e.g. one per controller).
 
-    Rows: tracking error [mm] (legend with each run's RMS error) and valve command [-].
+    Rows: tracking error [mm] (legend with each run's RMS error over t >= ``t_start``, the
+    window of the comparison's table), with ``zoom_after`` a zoomed error row whose range is
+    the largest |e| after that time (the steady errors a step's transient dwarfs; traces
+    drawn most chattering first, so a smooth one on top hides little of a chattering one),
+    then one valve-command row [-] per run: two chattering commands in one row would hide
+    each other.
 
     Args:
         records: Axis records by label (e.g. controller name).
         path: PNG file to write.
         title: Figure title; None for the axis names.
+        t_start: Start of the RMS window [s].
+        zoom_after: Time [s] after which the zoomed row's range is taken; None: no zoom row.
 
     Returns:
         The PNG path.
@@ -194,22 +237,45 @@ def plot_comparison(records: Mapping[str, AxisRecord], path: str | Path,
     """
     if not records:
         raise ValueError('no record to compare')
-    fig = _new_figure(COMPARISON_SIZE)
-    ax_err, ax_cmd = fig.subplots(2, 1, sharex=True)
-    for i, (label, rec) in enumerate(records.items()):
+    errors = 2 if zoom_after is not None else 1
+    heights = [2.0] * errors + [1.0] * len(records)
+    fig = _new_figure((COMPARISON_SIZE[0], 1.6 * sum(heights) + 0.8))
+    panels = fig.subplots(len(heights), 1, sharex=True, squeeze=False,
+                          gridspec_kw={'height_ratios': heights})[:, 0]
+    ax_err, commands = panels[0], panels[errors:]
+    colors = {label: f'C{i % 10}' for i, label in enumerate(records)}
+    window = f'from t = {t_start:g} s' if t_start > 0.0 else 'whole run'
+    steady = 0.0
+    for label, rec in records.items():
         t = np.asarray(rec.t, dtype=np.float64)
-        color = f'C{i % 10}'
-        ax_err.plot(t, rec.error * _MM, color=color, lw=0.8,
-                    label=f'{label} (rms {_rms_mm(rec):.3g} mm)')
-        ax_cmd.plot(t, rec.command, color=color, lw=0.6, alpha=0.8, label=label)
+        ax_err.plot(t, rec.error * _MM, color=colors[label], lw=0.8,
+                    label=f'{label} (rms {window}: {_rms_mm(rec, t_start):.3g} mm)')
+        if zoom_after is not None:
+            late = np.abs(np.asarray(rec.error)[t >= zoom_after])
+            late = late[np.isfinite(late)]
+            steady = max(steady, float(late.max()) * _MM if late.size else 0.0)
+    if zoom_after is not None:
+        for label, rec in sorted(records.items(), key=lambda item: -_total_variation(item[1])):
+            panels[1].plot(rec.t, rec.error * _MM, color=colors[label], lw=0.8)
+    for ax_cmd, (label, rec) in zip(commands, records.items()):
+        ax_cmd.plot(rec.t, rec.command, color=colors[label], lw=0.6, label=label)
+        ax_cmd.set_ylim(-1.1, 1.1)
+        ax_cmd.set_ylabel('$u$ [-]')
+        ax_cmd.legend(loc='upper right', fontsize='small')
+    commands[0].set_title('valve command', fontsize='small')
+    if zoom_after is not None:
+        span = 1.2 * max(steady, 0.05)
+        panels[1].set_ylim(-span, span)
+        panels[1].axhline(0.0, color='k', lw=0.5)
+        panels[1].set_ylabel('error, zoomed [mm]')
+        panels[1].set_title(f'zoom: the range of |e| after t = {zoom_after:g} s',
+                            fontsize='small')
     ax_err.axhline(0.0, color='k', lw=0.5)
     ax_err.set_ylabel('error $x_p^0 - x_p$ [mm]')
-    ax_cmd.set_ylabel('valve command [-]')
-    ax_cmd.set_ylim(-1.1, 1.1)
-    ax_cmd.set_xlabel('time [s]')
-    for ax in (ax_err, ax_cmd):
+    ax_err.legend(loc='best', fontsize='small')
+    commands[-1].set_xlabel('time [s]')
+    for ax in panels:
         ax.grid(True, lw=0.4, alpha=0.6)
-        ax.legend(loc='best', fontsize='small')
     if title is None:
         axes = sorted({rec.name for rec in records.values()})
         title = 'comparison: ' + ', '.join(axes)

@@ -109,8 +109,11 @@ def load_emulator_params(path: str | Path | None = None) -> EmulatorParams:
     path = Path(path) if path is not None else default_config_dir() / 'can_bridge.yaml'
     try:
         doc = yaml.safe_load(path.read_text())
-    except (OSError, yaml.YAMLError) as exc:
-        raise ParameterError(f'cannot read parameter file {path}: {exc}') from exc
+    except OSError as exc:
+        raise ParameterError(f'{path}: cannot read the parameter file: '
+                             f'{exc.strerror or exc}') from exc
+    except yaml.YAMLError as exc:
+        raise ParameterError(f'{path}: not valid YAML: {exc}') from exc
     if not isinstance(doc, dict) or NODE_NAME not in doc:
         return EmulatorParams()
     return load_params(EmulatorParams, path, NODE_NAME)

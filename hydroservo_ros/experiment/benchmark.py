@@ -59,28 +59,41 @@ from hydroservo_ros.model.integrator import rk4_period
 from hydroservo_ros.model.parameters import load_bench
 from hydroservo_ros.model.plant import AxisPlant
 from hydroservo_ros.model.valve import clip_command, opening
+from hydroservo_ros.progress import compile_note, Progress
 import numpy as np
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Declare the options of ``bench``."""
-    parser.add_argument('--controller', choices=sorted(entries()), default=best())
-    parser.add_argument('--axis', choices=('compression', 'traction'), default='compression')
-    parser.add_argument('--duration', type=float, default=20.0, help='simulated time [s]')
-    parser.add_argument('--period', type=float, default=1e-3, help='control period [s]')
-    parser.add_argument('--repeat', type=int, default=5, help='timed runs (median reported)')
-    parser.add_argument('--radau-window', type=float, default=2.0,
-                        help='seconds of the run replayed with Radau (0 = skip; the whole '
-                             'run takes about 3.5 s of Radau per simulated second)')
+    parser.add_argument('--controller', choices=sorted(entries()), default=best(),
+                        metavar='NAME', help='timed controller, a catalog name '
+                        '(default: %(default)s)')
+    parser.add_argument('--axis', choices=('compression', 'traction'), default='compression',
+                        help='simulated axis (default: %(default)s)')
+    parser.add_argument('--duration', type=float, default=20.0, metavar='S',
+                        help='simulated time of each run [s] (default: %(default)g)')
+    parser.add_argument('--period', type=float, default=1e-3, metavar='S',
+                        help='control period [s] (default: %(default)g)')
+    parser.add_argument('--repeat', type=int, default=5,
+                        help='timed runs, the median is reported (default: %(default)s)')
+    parser.add_argument('--radau-window', type=float, default=2.0, metavar='S',
+                        help='seconds of the run replayed with Radau, 0 to skip; the whole '
+                             'run takes about 3.5 s of Radau per simulated second '
+                             '(default: %(default)g)')
     parser.add_argument('--experiment', action='store_true',
                         help='also time a whole `experiment` process')
-    parser.add_argument('--bench', type=Path, default=None, help='bench parameter file')
+    parser.add_argument('--bench', type=Path, default=None, metavar='YAML',
+                        help='bench parameter file (default: the shipped config/bench.yaml)')
     parser.add_argument('--sweep', action='store_true',
                         help='time the batch simulator on --n variants instead')
-    parser.add_argument('--n', type=int, default=1000, help='variants of --sweep')
+    parser.add_argument('--n', type=int, default=1000,
+                        help='variants of --sweep (default: %(default)s)')
     parser.add_argument('--threads', type=int, default=0,
                         help='worker threads of --sweep (default 0: all cores)')
-    parser.add_argument('--seed', type=int, default=1, help='seed of the --sweep variants')
+    parser.add_argument('--seed', type=int, default=1,
+                        help='seed of the --sweep variants (default: %(default)s)')
+    parser.add_argument('--no-progress', action='store_true',
+                        help='no progress bar or notes on stderr')
     from hydroservo_ros.experiment.distributed import add_cluster_arguments
     from hydroservo_ros.experiment.ros_benchmark import add_arguments as add_ros_arguments
 
@@ -140,18 +153,26 @@ def sweep_benchmark(args: argparse.Namespace) -> dict:
     profile = ProfileParams(kind='sine')
     controller = make_controller(args.controller, bench, args.axis, None, args.period)
     specs = parse_specs(DEFAULT_UNCERTAINTY, args.axis)
+    shown = not getattr(args, 'no_progress', False)
+    compile_note('batch_kernel', shown)
+    # The phases, not the rows: a callback per chunk would change the timed run.
+    progress = Progress(3, 'bench --sweep', shown, 'phase')
     warm = generate(bench, specs, 4, args.seed, args.axis)
     batch.run_batch(warm.benches, controller, profile, 10 * args.period, args.period,
                     args.axis)  # loads (or compiles) the parallel kernel
+    progress.advance()
     load_before = os.getloadavg()[0]
     t0 = time.perf_counter()
     variants = generate(bench, specs, args.n, args.seed, args.axis)
     result = batch.run_batch(variants.benches, controller, profile, args.duration, args.period,
                              args.axis, threads=args.threads or None)
     wall = time.perf_counter() - t0
+    progress.advance()
     k = max(1, args.n // 10)
     single = batch.run_batch(variants.benches[:k], controller, profile, args.duration,
                              args.period, args.axis, threads=1)
+    progress.advance()
+    progress.close()
     simulated = args.n * args.duration
     per_core = k * args.duration / single.wall_s
     aggregate = simulated / wall
@@ -295,12 +316,17 @@ def run(args: argparse.Namespace) -> int:
     bench = load_bench(args.bench)
     profile = ProfileParams(kind='sine')
     controller = make_controller(args.controller, bench, args.axis, None, args.period)
+    shown = not args.no_progress
+    compile_note('closed_loop', shown)
     run_axis(bench, args.axis, controller, profile, 10 * args.period, args.period)  # compile
+    progress = Progress(max(1, args.repeat) + (args.radau_window > 0) + bool(args.experiment),
+                        'bench', shown, 'step')
     walls = []
     for _ in range(max(1, args.repeat)):
         t0 = time.perf_counter()
         record = run_axis(bench, args.axis, controller, profile, args.duration, args.period)
         walls.append(time.perf_counter() - t0)
+        progress.advance()
     wall = statistics.median(walls)
     result = {
         'benchmark': 'closed-loop sine, one axis',
@@ -318,7 +344,10 @@ def run(args: argparse.Namespace) -> int:
         n = min(len(record.command), int(round(args.radau_window / args.period)))
         result['radau'] = {'window_s': n * args.period,
                            **radau_error(bench, args.axis, record.command[:n], args.period)}
+        progress.advance()
     if args.experiment:
         result['experiment_process_wall_s'] = time_experiment_process(args.duration)
+        progress.advance()
+    progress.close()
     print(json.dumps(result, indent=2))
     return 0

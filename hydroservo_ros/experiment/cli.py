@@ -39,6 +39,7 @@ from hydroservo_ros.experiment.runner import run_experiment
 from hydroservo_ros.model.measurement import AXES
 from hydroservo_ros.model.parameters import load_bench
 from hydroservo_ros.params import ParameterError
+from hydroservo_ros.progress import compile_note
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -74,9 +75,14 @@ def run(args: argparse.Namespace) -> int:
         out = args.out or Path('runs') / (
             f'{datetime.now():%Y%m%d-%H%M%S}_{args.controller}_{args.profile}')
         claim(out, RUN_OUTPUTS, args.force)
+        # Two periods first: they load (or compile) the kernels, so that the real-time
+        # factor printed is the simulation's, as README and `bench` measure it.
+        compiling = compile_note('closed_loop')
         t0 = time.perf_counter()
+        run_experiment(bench, controllers, profile, 2 * args.period, args.period)
+        t1 = time.perf_counter()
         record = run_experiment(bench, controllers, profile, args.duration, args.period)
-        simulated = time.perf_counter() - t0
+        simulated = time.perf_counter() - t1
         record.config['cli'] = {k: (str(v) if isinstance(v, Path) else v)
                                 for k, v in vars(args).items()}
         t_start = window_start(args, profile)
@@ -85,8 +91,11 @@ def run(args: argparse.Namespace) -> int:
         print(f'error: {exc}', file=sys.stderr)
         return 2
     metrics = json.loads(paths['metrics'].read_text())
-    print(f'{args.controller} on {profile.kind}, {args.duration:g} s simulated in '
-          f'{simulated:.2f} s ({args.duration * len(axes) / simulated:.0f}x real time)')
+    where = 'both axes' if len(axes) > 1 else f'the {axes[0]} axis'
+    print(f'{args.controller} on {profile.kind}: {args.duration:g} s of {where} '
+          f'simulated in {simulated:.3f} s ({args.duration * len(axes) / simulated:.0f}x real '
+          f'time, start-up excluded); kernels {"compiled" if compiling else "loaded"} in '
+          f'{t1 - t0:.2f} s')
     print(format_table(metrics['metrics']))
     for kind, path in paths.items():
         print(f'{kind}: {path}')

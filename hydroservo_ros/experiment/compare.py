@@ -46,7 +46,7 @@ import math
 from pathlib import Path
 import sys
 import time
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping
 
 from hydroservo_ros.claim import add_force_argument, claim, OutputExistsError
 from hydroservo_ros.control.registry import make_controller
@@ -54,6 +54,7 @@ from hydroservo_ros.experiment.profiles import ProfileParams
 from hydroservo_ros.experiment.record import AxisRecord, RunRecord
 from hydroservo_ros.experiment.runner import run_experiment
 from hydroservo_ros.model.parameters import BenchParams
+from hydroservo_ros.progress import compile_note, note, Progress
 import numpy as np
 
 CONTROLLERS: tuple[str, ...] = ('linear', 'smc', 'smc_ff', 'smc_ff_sigmoid')
@@ -157,7 +158,8 @@ def run_comparison(bench: BenchParams, axis: str = DEFAULT_AXIS,
                    duration: float = DEFAULT_DURATION, control_period: float = 1e-3,
                    controllers: tuple[str, ...] = CONTROLLERS,
                    profiles: tuple[str, ...] = PROFILE_NAMES,
-                   configs: Mapping[str, Path | None] | None = None) -> list[CaseResult]:
+                   configs: Mapping[str, Path | None] | None = None,
+                   progress: Callable[[int], None] | None = None) -> list[CaseResult]:
     """Run every controller on every reference.
 
     Args:
@@ -168,6 +170,7 @@ def run_comparison(bench: BenchParams, axis: str = DEFAULT_AXIS,
         controllers: Catalog names.
         profiles: Names of :func:`paper_profiles`.
         configs: Controller parameter file per name (None or missing: the shipped file).
+        progress: Called with the number of runs done after each one, or None.
     """
     cases = paper_profiles(bench, axis)
     results = []
@@ -175,6 +178,8 @@ def run_comparison(bench: BenchParams, axis: str = DEFAULT_AXIS,
         for name in controllers:
             results.append(run_case(bench, name, cases[prof], axis, duration,
                                     control_period, (configs or {}).get(name), prof))
+            if progress is not None:
+                progress(len(results))
     return results
 
 
@@ -264,17 +269,19 @@ def write_results(results: list[CaseResult], out_dir: Path, bags: bool = True,
         title = f'{r.controller} on the {r.profile} reference ({r.axis.name} axis)'
         if bags:
             write_outputs(r.record, run_dir, t_start=t_start)
-            plot_run(r.record, run_dir / FIGURE_FILE, title=title)
+            plot_run(r.record, run_dir / FIGURE_FILE, title=title, window=(t_start, None))
         else:
             run_dir.mkdir(parents=True, exist_ok=True)
             (run_dir / METRICS_FILE).write_text(json.dumps(
                 jsonable(metrics_document(r.record, t_start)), indent=2) + '\n')
-            plot_run(r.record, run_dir / FIGURE_FILE, title=title)
+            plot_run(r.record, run_dir / FIGURE_FILE, title=title, window=(t_start, None))
         written[f'run:{r.profile}_{r.controller}'] = run_dir
     for prof in dict.fromkeys(r.profile for r in results):
         recs = {r.controller: r.axis for r in results if r.profile == prof}
+        t_start = next(r.metrics['t_start_s'] for r in results if r.profile == prof)
         path = out_dir / f'summary_{prof}.png'
-        plot_comparison(recs, path, title=f'{prof} reference: tracking error and valve command')
+        plot_comparison(recs, path, title=f'{prof} reference: tracking error and valve command',
+                        t_start=t_start, zoom_after=duration / 2 if prof == 'step' else None)
         written[f'summary:{prof}'] = path
     md = out_dir / 'compare.md'
     md.write_text('# Controller comparison on the simulated bench\n\n'
@@ -295,20 +302,30 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='output directory (default: results/)')
     parser.add_argument('--bench', type=Path, default=None, metavar='YAML',
                         help='bench parameter file (default: config/bench.yaml)')
-    parser.add_argument('--axis', default=DEFAULT_AXIS, choices=('compression', 'traction'))
+    parser.add_argument('--axis', default=DEFAULT_AXIS, choices=('compression', 'traction'),
+                        help="simulated cylinder (default: %(default)s, the paper's 282 kg "
+                             'compression load)')
     parser.add_argument('--duration', type=float, default=DEFAULT_DURATION, metavar='S',
                         help=f'length of each run [s] (default: {DEFAULT_DURATION:g})')
-    parser.add_argument('--control-period', type=float, default=1e-3, metavar='S')
+    parser.add_argument('--control-period', type=float, default=1e-3, metavar='S',
+                        help='control period of every law [s] (default: %(default)g, the '
+                             "bench's 1 kHz)")
     parser.add_argument('--controllers', nargs='+', default=list(CONTROLLERS),
-                        choices=CONTROLLERS + EXTRA_CONTROLLERS)
+                        choices=CONTROLLERS + EXTRA_CONTROLLERS, metavar='NAME',
+                        help='catalog names compared, from: '
+                             f'{", ".join(CONTROLLERS + EXTRA_CONTROLLERS)} (default: the '
+                             f"paper's {', '.join(CONTROLLERS)})")
     parser.add_argument('--profiles', nargs='+', default=list(PROFILE_NAMES),
-                        choices=PROFILE_NAMES)
+                        choices=PROFILE_NAMES, metavar='NAME',
+                        help=f'references, from: {", ".join(PROFILE_NAMES)} (default: all)')
     parser.add_argument('--linear-config', type=Path, default=None, metavar='YAML',
                         help='linear controller file (default: config/linear_controller.yaml)')
     parser.add_argument('--smc-config', type=Path, default=None, metavar='YAML',
                         help='SMC file (default: config/smc_controller.yaml)')
     parser.add_argument('--no-bags', action='store_true',
                         help='skip the bags (figures, metrics and tables only)')
+    parser.add_argument('--no-progress', action='store_true',
+                        help='no progress bar or notes on stderr')
     add_force_argument(parser)
 
 
@@ -326,8 +343,17 @@ def run(args: argparse.Namespace) -> int:
                    'smc_st': args.smc_config, 'linear_adaptive': args.linear_config,
                    'smc_adaptive': args.smc_config, 'smc_ff_adaptive': args.smc_config,
                    'smc_ff_sigmoid_adaptive': args.smc_config}
-        results = run_comparison(bench, args.axis, args.duration, args.control_period,
-                                 tuple(args.controllers), tuple(args.profiles), configs)
+        shown = not args.no_progress
+        compile_note('closed_loop', shown)
+        progress = Progress(len(args.controllers) * len(args.profiles), 'compare', shown)
+        try:
+            results = run_comparison(bench, args.axis, args.duration, args.control_period,
+                                     tuple(args.controllers), tuple(args.profiles), configs,
+                                     progress)
+        finally:
+            progress.close()
+        note(f'writing {"bags, " if not args.no_bags else ""}figures and tables to '
+             f'{args.out}', shown)
         write_results(results, args.out, not args.no_bags,
                       str(args.bench or 'config/bench.yaml'), args.duration,
                       args.control_period)

@@ -106,8 +106,21 @@ def write_outputs(record: RunRecord, out_dir: str | Path, storage: str = 'mcap',
     bag = write_bag(record, out_dir / BAG_DIR, storage)
     metrics = out_dir / METRICS_FILE
     _write_json(metrics_document(record, t_start), metrics)
-    figure = plot_run(record, out_dir / FIGURE_FILE)
+    figure = plot_run(record, out_dir / FIGURE_FILE, window=(t_start, None))
     return {'bag': bag, 'metrics': metrics, 'figure': figure}
+
+
+def report_title(bag_path: str | Path, record: RunRecord) -> str:
+    """Title of a report figure: the bag's name and the controller of each axis.
+
+    A bag directory named ``bag`` (what ``experiment`` writes) is named with its parent,
+    ``runs/linear_step/bag`` as ``linear_step/bag``.
+    """
+    path = Path(bag_path)
+    named_by_parent = path.name == BAG_DIR and path.parent.name
+    name = f'{path.parent.name}/{path.name}' if named_by_parent else path.name
+    return f'{name}: ' + ', '.join(f'{a.controller} on {axis}'
+                                   for axis, a in record.axes.items())
 
 
 def default_report_dir(bag_path: str | Path) -> Path:
@@ -191,7 +204,8 @@ def report(bag_path: str | Path, out_dir: str | Path | None = None,
     out.mkdir(parents=True, exist_ok=True)
     doc = metrics_document(record, t_start, source=str(bag_path), t_end=t_end)
     _write_json(doc, out / METRICS_FILE)
-    plot_run(record, out / FIGURE_FILE, title=Path(bag_path).name)
+    plot_run(record, out / FIGURE_FILE, title=report_title(bag_path, record),
+             window=(t_start, t_end))
     return doc['metrics']
 
 

@@ -51,11 +51,11 @@ from hydroservo_ros.experiment.distributed import (add_cluster_arguments, BatchS
                                                    executor_from_args)
 from hydroservo_ros.experiment.profiles import ProfileParams
 from hydroservo_ros.experiment.runner import run_axis
-from hydroservo_ros.experiment.sweep import (add_uncertainty_arguments, Progress,
-                                             uncertainty_specs)
+from hydroservo_ros.experiment.sweep import add_uncertainty_arguments, uncertainty_specs
 from hydroservo_ros.experiment.uncertainty import generate
 from hydroservo_ros.model import layout as L
 from hydroservo_ros.model.parameters import BenchParams
+from hydroservo_ros.progress import compile_note, Progress
 import numpy as np
 
 
@@ -411,6 +411,8 @@ def run_sweep(args: argparse.Namespace, bench: BenchParams) -> int:
         variants = generate(bench, uncertainty_specs(args), args.n, args.seed, args.axis)
         executor = executor_from_args(args)
         with executor or contextlib.nullcontext():
+            if executor is None:
+                compile_note('batch_kernel', not args.no_progress)
             progress = Progress(5 * (args.n + 1), 'smc-bounds', not args.no_progress)
             try:
                 result = evaluate_sweep(bench, variants, args.axis, args.config, args.variant,

@@ -62,6 +62,7 @@ from hydroservo_ros.experiment.uncertainty import (DEFAULT_UNCERTAINTY, DISTRIBU
                                                    GROUP_HELP, parse_specs, VariantSet)
 from hydroservo_ros.model.parameters import BenchParams, load_bench, NODE_NAME
 from hydroservo_ros.params import flatten, ParameterError, to_commented_yaml
+from hydroservo_ros.progress import compile_note, Progress
 import numpy as np
 
 #: Metrics summarized by the table and the figure: key, label, display scale.
@@ -73,58 +74,6 @@ SUMMARY_METRICS: tuple[tuple[str, str, float], ...] = (
 )
 #: Statistics over the variants, in table order.
 STATISTICS = ('nominal', 'median', 'p95', 'worst')
-
-
-# --- progress ------------------------------------------------------------------------------
-
-class Progress:
-    """A progress bar on stderr: tqdm when installed, else a plain counter.
-
-    Call the object with the number of items done so far; :meth:`close` ends the line.
-
-    Args:
-        total: Number of items.
-        desc: Label.
-        enabled: False for no output at all.
-        unit: What is counted.
-    """
-
-    def __init__(self, total: int, desc: str = 'sweep', enabled: bool = True,
-                 unit: str = 'run') -> None:
-        self.total = int(total)
-        self.desc = desc
-        self.enabled = enabled
-        self.done = 0
-        self.unit = unit
-        self._bar = None
-        if enabled:
-            try:
-                from tqdm import tqdm
-            except ImportError:
-                self._bar = None
-            else:
-                self._bar = tqdm(total=self.total, desc=desc, unit=unit, file=sys.stderr,
-                                 dynamic_ncols=True)
-
-    def __call__(self, done: int) -> None:
-        """Report that ``done`` items are finished."""
-        if not self.enabled:
-            return
-        if self._bar is not None:
-            self._bar.update(done - self.done)
-        else:
-            print(f'\r{self.desc}: {done}/{self.total} {self.unit}s', end='', file=sys.stderr,
-                  flush=True)
-        self.done = done
-
-    def close(self) -> None:
-        """Finish the bar (or the counter's line)."""
-        if not self.enabled:
-            return
-        if self._bar is not None:
-            self._bar.close()
-        else:
-            print(file=sys.stderr)
 
 
 # --- shared options (sweep and tune) -------------------------------------------------------
@@ -287,6 +236,11 @@ def _fmt(value: float, scale: float) -> str:
     return f'{value * scale:.4g}'
 
 
+def md_cell(text: str) -> str:
+    """Escape a Markdown table cell: a bare ``|`` (as in ``max |e|``) would split it."""
+    return text.replace('|', '\\|')
+
+
 def markdown_table(result: SweepResult) -> str:
     """Markdown table: one row per controller and metric, the statistics as columns."""
     stats = summary(result)
@@ -295,7 +249,7 @@ def markdown_table(result: SweepResult) -> str:
     for name in result.controllers:
         for key, label, scale in SUMMARY_METRICS:
             s = stats[name][key]
-            lines.append(f'| {name} | {label} | '
+            lines.append(f'| {md_cell(name)} | {md_cell(label)} | '
                          + ' | '.join(_fmt(s[k], scale) for k in STATISTICS) + ' |')
     return '\n'.join(lines)
 
@@ -545,6 +499,8 @@ def run(args: argparse.Namespace) -> int:
             # After the checks of the inputs, before the runs: an error leaves earlier outputs.
             out = claim(args.out or Path('runs') / f'{datetime.now():%Y%m%d-%H%M%S}_sweep',
                         OUTPUTS, args.force)
+            if executor is None:
+                compile_note('batch_kernel', not args.no_progress)
             progress = Progress((args.n + 1) * len(names), 'sweep', not args.no_progress)
             try:
                 result = run_sweep(variants, controllers, profile, args.duration, args.period,

@@ -67,12 +67,13 @@ from hydroservo_ros.experiment.options import (add_profile_arguments, profile_fr
 from hydroservo_ros.experiment.profiles import ProfileParams
 from hydroservo_ros.experiment.sweep import (add_controller_config_arguments,
                                              add_uncertainty_arguments, build_controller,
-                                             controller_config, Progress, uncertainty_specs)
+                                             controller_config, uncertainty_specs)
 from hydroservo_ros.experiment.uncertainty import generate, round_yaml
 from hydroservo_ros.model.parameters import BenchParams, default_config_path, load_bench
 from hydroservo_ros.nodes.options import ControllerNodeOptions, SpinOptions
 from hydroservo_ros.params import (format_number, ParameterError, read_ros_params, spec_of,
                                    to_commented_yaml)
+from hydroservo_ros.progress import compile_note, Progress
 import numpy as np
 
 #: Objective / constraint name -> (batch metric, display scale, unit).
@@ -167,12 +168,13 @@ class Problem:
         self.base = base
         self.config = base.config
         self.names = list(gains)
-        fields = {f.name for f in dataclasses.fields(self.config)}
+        numeric = sorted(f.name for f in dataclasses.fields(self.config)
+                         if isinstance(getattr(self.config, f.name), float))
         for g in self.names:
-            if g not in fields or not isinstance(getattr(self.config, g), float):
+            if g not in numeric:
                 raise ValueError(f'{g!r} is not a numeric parameter of '
                                  f'{type(self.config).__name__}; choose among '
-                                 f'{", ".join(sorted(fields))}')
+                                 f'{", ".join(numeric)}')
         self.x0 = np.array([getattr(self.config, g) for g in self.names], dtype=float)
         if np.any(self.x0 <= 0.0):
             raise ValueError('tuned gains must start positive (the search is logarithmic)')
@@ -508,6 +510,8 @@ def run(args: argparse.Namespace) -> int:
                               BenchSource.of(variants, bench))
             total = args.maxiter * (max(5, 15 // len(gains)) * len(gains)
                                     if args.method == 'de' else 1) + 1
+            if executor is None:
+                compile_note('batch_kernel', not args.no_progress)
             progress = Progress(total, 'tune', not args.no_progress, 'candidate')
             try:
                 best = optimize(problem, args.objective, constraints, args.method,

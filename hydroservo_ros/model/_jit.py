@@ -74,6 +74,18 @@ def njit(func: Callable[..., Any]) -> Callable[..., Any]:
     return _numba.njit(cache=True, nogil=True)(func)
 
 
+def is_cached(name: str) -> bool:
+    """Return True when kernel ``name`` needs no compilation: no numba, or in numba's cache.
+
+    Args:
+        name: The kernel function's name (numba's index files are ``<module>.<name>-*.nbi``).
+    """
+    if _numba is None:
+        return True
+    root = Path(_numba.config.CACHE_DIR or Path(__file__).resolve().parents[1])
+    return any(root.rglob(f'*.{name}-*.nbi'))
+
+
 def backend() -> str:
     """Return the name of the kernel backend, for reports and benchmarks."""
     return f'numba {_numba.__version__}' if _numba is not None else 'python'
