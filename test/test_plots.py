@@ -88,8 +88,10 @@ def test_plot_comparison(tmp_path):
     records = {'smc': axis('compression'), 'ppi': axis('compression', 'ppi', 0.3),
                'p': axis('compression', 'p', 0.6)}
     path = plot_comparison(records, tmp_path / 'cmp.png')
-    assert png_size(path) == (round(plots.COMPARISON_SIZE[0] * plots.DPI),
-                              round(plots.COMPARISON_SIZE[1] * plots.DPI))
+    # An error row (3.2 in), one command row per run (1.6 in), 0.8 in of title: 9.6 x 8.8 in.
+    assert png_size(path) == (round(9.6 * plots.DPI), round(8.8 * plots.DPI))
     assert path.stat().st_size > 30_000
+    zoomed = plot_comparison(records, tmp_path / 'zoom.png', t_start=0.5, zoom_after=1.0)
+    assert png_size(zoomed) == (round(9.6 * plots.DPI), round(12.0 * plots.DPI))
     with pytest.raises(ValueError):
         plot_comparison({}, tmp_path / 'none.png')

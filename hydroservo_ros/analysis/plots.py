@@ -33,8 +33,16 @@ import numpy as np
 DPI = 120
 #: Size of one axis column of :func:`plot_run` [inch].
 COLUMN_SIZE = (6.4, 9.6)
-#: Size of :func:`plot_comparison` [inch].
-COMPARISON_SIZE = (9.6, 6.4)
+#: Width of :func:`plot_comparison`, height of its error rows and of its command rows
+#: (one per run), title margin [inch].
+COMPARISON_WIDTH, ERROR_ROW, COMMAND_ROW, TITLE_MARGIN = 9.6, 3.2, 1.6, 0.8
+
+
+def comparison_size(runs: int, zoom: bool) -> tuple[float, float]:
+    """Return the size [inch] of :func:`plot_comparison` for ``runs`` runs."""
+    return (COMPARISON_WIDTH,
+            ERROR_ROW * (2 if zoom else 1) + COMMAND_ROW * runs + TITLE_MARGIN)
+
 
 _MM = 1e3
 _BAR = 1e-5
@@ -238,8 +246,8 @@ def plot_comparison(records: Mapping[str, AxisRecord], path: str | Path,
     if not records:
         raise ValueError('no record to compare')
     errors = 2 if zoom_after is not None else 1
-    heights = [2.0] * errors + [1.0] * len(records)
-    fig = _new_figure((COMPARISON_SIZE[0], 1.6 * sum(heights) + 0.8))
+    heights = [ERROR_ROW] * errors + [COMMAND_ROW] * len(records)
+    fig = _new_figure(comparison_size(len(records), zoom_after is not None))
     panels = fig.subplots(len(heights), 1, sharex=True, squeeze=False,
                           gridspec_kw={'height_ratios': heights})[:, 0]
     ax_err, commands = panels[0], panels[errors:]
