@@ -27,6 +27,7 @@ import os
 import random
 import shutil
 import sys
+import time
 from typing import Any, Iterator
 
 import pytest
@@ -57,15 +58,16 @@ def pytest_configure(config: pytest.Config) -> None:
 
 
 def pytest_runtest_logstart(nodeid: str, location: Any) -> None:
-    """Append the id of each test as it starts to $HYDROSERVO_TEST_TRACE (CI sets it).
+    """Append the start time and id of each test to $HYDROSERVO_TEST_TRACE (CI sets it).
 
     A crash of the pytest process (a segfault in a middleware library) prints no report;
-    the file's last line then names the test it happened in.
+    the file's last line then names the test it happened in. The times show where a run's
+    minutes go.
     """
     path = os.environ.get('HYDROSERVO_TEST_TRACE')
     if path:
         with open(path, 'a', encoding='utf-8') as trace:
-            trace.write(nodeid + '\n')
+            trace.write(f'{time.time():.3f} {nodeid}\n')
 
 
 def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:

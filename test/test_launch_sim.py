@@ -125,6 +125,7 @@ def test_sim_launch_tracks_like_lockstep(ros_package, ros2_cli, processes, tmp_p
 def test_sim_launch_drives_both_axes(ros_package, ros2_cli, processes, tmp_path):
     """``axis:=both``: a reference and a controller per axis; each axis follows its step."""
     from hydroservo_ros.experiment.bag import read_bag
+    from hydroservo_ros.params import read_ros_params
     import numpy as np
     config = write_config(tmp_path / 'config', RATE, REFERENCE_RATE, STALE_TIMEOUT, 1.0)
     bag = tmp_path / 'bag'
@@ -142,12 +143,16 @@ def test_sim_launch_drives_both_axes(ros_package, ros2_cli, processes, tmp_path)
     # Six processes (two references, two controllers), each reported its clean exit.
     assert output.count('process started with pid') == 6, output[-4000:]
     assert output.count('process has finished cleanly') == 6, output[-4000:]
+    # Positions and commands, not the references of the bag: in one CI run the recorder got
+    # no /compression/reference at all (the controller did), a DDS matching failure of one
+    # reader that issue 15 saw too; the step's target comes from the run's reference.yaml.
+    profile = read_ros_params(config / 'reference.yaml', 'reference')['profile']
+    target = profile['offset'] + profile['amplitude']
     record = read_bag(bag)
     for axis in ('compression', 'traction'):
         rec = record.axes[axis]
         assert rec.controller == CATALOG['smc'], axis
-        ref, x = np.asarray(rec.reference_position), np.asarray(rec.position)
-        moved = np.isfinite(ref) & (ref > np.nanmin(ref) + 0.04)
-        assert moved.any(), f'{axis}: the step reference never came'
-        assert np.ptp(x) > 0.04, f'{axis}: the position did not follow the 50 mm step'
-        assert abs(ref[-1] - x[-1]) < 2e-3, (axis, ref[-1], x[-1])
+        # (The traction cylinder starts near the step's target, compression 50 mm off it.)
+        x, u = np.asarray(rec.position), np.asarray(rec.command)
+        assert abs(x[-1] - target) < 2e-3, (axis, x[0], x[-1], target)
+        assert np.count_nonzero(u) > 0.3 * u.size, f'{axis}: the controller hardly commanded'

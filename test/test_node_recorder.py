@@ -27,8 +27,9 @@ from hydroservo_ros import topics
 from hydroservo_ros.experiment.bag import lost_in_transport, read_bag
 from hydroservo_ros.model.measurement import AXES
 from hydroservo_ros.nodes.options import RECORDER_READ_ONLY, RecorderParams
-from node_checks import (check_defaults_match_yaml, check_endpoints, check_parameters, CONFIG,
-                         joint_state, pressure, ros_args)
+from node_checks import (check_defaults_match_yaml, check_endpoints, check_parameters,
+                         collect_diagnostics, CONFIG, joint_state, node_statuses, pressure,
+                         ros_args)
 import numpy as np
 import pytest
 import yaml
@@ -224,3 +225,27 @@ def test_unknown_topic_is_refused(processes, tmp_path):
     out = proc.output()
     assert 'FATAL' in out and '/compression/positon' in out, out
     assert not (tmp_path / 'bag').exists()
+
+
+def test_a_topic_with_publishers_but_no_message_is_reported(ros, tmp_path):
+    """A publisher the recorder cannot hear (here: best effort against its reliable reader)."""
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import Float64
+    node = _node(ros, tmp_path, diagnostics_period=0.2)
+    arrays = collect_diagnostics(ros)
+    topic = topics.valve_cmd(AXIS)
+    deaf = ros.publisher(topic, Float64, QoSProfile(depth=10,
+                                                    reliability=ReliabilityPolicy.BEST_EFFORT))
+    assert ros.spin_until(lambda: node.count_publishers(topic) >= 1, timeout=10.0)
+    for _ in range(20):
+        deaf.publish(Float64(data=0.1))
+        ros.spin_for(0.05)
+
+    def reported():
+        return [s for s in node_statuses(arrays, 'recorder')
+                if topic in s['values'].get('silent_with_publishers', '').split()]
+    assert ros.spin_until(lambda: reported(), timeout=5.0), node_statuses(arrays, 'recorder')
+    status = reported()[-1]
+    assert status['level'] == 1 and 'QoS mismatch or no DDS match' in status['message']
+    assert node.counts()[topic] == 0 and topic in node.unmatched()
+    assert topics.valve_cmd('traction') not in node.unmatched()   # no publisher: not listed

@@ -56,6 +56,11 @@ subscriber's that it misses (0-5 %, in runs of 10-100 ms that hit every topic at
 fewer than, or as many as, DDS reports lost: everything that reaches the process is written
 (before the fix, 12-20 % of the subscriber's samples were missing).
 
+A topic that has publishers in the graph but never reached the recorder (a QoS mismatch, or
+a DDS match that never happened: once in CI the recorder got no /compression/reference
+while the controller did) is named on /diagnostics (WARN, ``silent_with_publishers``), and
+the final log lines name every topic with no message recorded.
+
 Stopping: SIGINT or SIGTERM (``ros2 launch`` sends SIGINT) closes the bag cleanly.
 """
 
@@ -239,6 +244,17 @@ class RecorderNode(BenchNode):
                 out[topic] = int(event.take_event().total_count)
         return out
 
+    def unmatched(self, candidates: list[str] | None = None) -> list[str]:
+        """Return the topics with publishers in the graph and no message recorded yet.
+
+        Args:
+            candidates: Topics to check (default: every recorded topic but the config).
+        """
+        counts = self.counts()
+        if candidates is None:
+            candidates = [t for t in self.topics if t != topics.CONFIG]
+        return [t for t in candidates if counts.get(t) == 0 and self.count_publishers(t) > 0]
+
     def _remember_config(self, data: bytes) -> None:
         try:
             text = self._typestore.deserialize_cdr(data, topics.STRING).data
@@ -285,7 +301,13 @@ class RecorderNode(BenchNode):
                   if n == self._window_start[t] and t != topics.CONFIG]
         lost_now = {t: n - self._lost_window_start[t] for t, n in lost.items()
                     if n > self._lost_window_start[t]}
+        # A silent topic that has publishers: their QoS does not match, or DDS never matched
+        # this reader (seen once in CI: the recorder got nothing on a topic the controller got).
+        unmatched = self.unmatched(silent)
         problems = []
+        if unmatched:
+            problems.append(f'no messages on {", ".join(unmatched)} although it has '
+                            'publishers: QoS mismatch or no DDS match')
         if silent:
             problems.append(f'no messages on {len(silent)} topics')
         if lost_now:
@@ -297,6 +319,7 @@ class RecorderNode(BenchNode):
             message='; '.join(problems) or 'recording',
             values={'bag': str(self.path), 'messages': str(sum(counts.values())),
                     'silent_topics': ' '.join(silent),
+                    'silent_with_publishers': ' '.join(unmatched),
                     'lost_in_transport': str(sum(lost.values())),
                     'lost_in_transport_window': ' '.join(f'{t}={n}'
                                                          for t, n in lost_now.items())})])
@@ -329,10 +352,14 @@ class RecorderNode(BenchNode):
                 event.destroy_when_not_in_use()
         total = sum(self.counts().values())
         lost = {t: n for t, n in self.lost().items() if n}
+        empty = [t for t, n in self.counts().items() if n == 0 and t != topics.CONFIG]
         self.get_logger().info(
             f'bag closed: {self.path} ({total} messages; lost in transport before reaching '
             f'the recorder: {sum(lost.values())}'
             + (f': {", ".join(f"{t} {n}" for t, n in lost.items())})' if lost else ')'))
+        if empty:
+            self.get_logger().warn(f'no message recorded on {len(empty)} topics: '
+                                   f'{", ".join(empty)}')
 
     def on_shutdown(self) -> None:
         """Close the bag cleanly."""
