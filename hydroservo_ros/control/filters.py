@@ -101,6 +101,36 @@ def lowpass_step(y_prev: float, x: float, tau: float, period: float) -> float:
     return (tau * y_prev + period * x) / (tau + period)
 
 
+#: Relative difference from the nominal period below which a sample interval counts as the
+#: nominal period itself: the lockstep runs' t = k T differ from k T by rounding only, so their
+#: laws see exactly T (bit-identical to a fixed-period law); a real graph's jitter is larger.
+NOMINAL_INTERVAL_TOLERANCE = 1e-6
+
+
+@njit
+def sample_interval(s, slot: int, t: float, nominal: float) -> float:
+    """Return the interval [s] since the previous sample, whose time s[slot] holds; store ``t``.
+
+    The laws discretize with this interval, not with the nominal control period: a graph
+    whose samples come late or in bursts gets its filters, integrators and derivatives right.
+    The nominal period is returned when the interval is within
+    :data:`NOMINAL_INTERVAL_TOLERANCE` of it, and when ``t`` is not after the previous time
+    (a repeated or reordered stamp), so that no step ever has a zero or negative interval.
+
+    Args:
+        s: The law's state vector.
+        slot: Index of the previous sample's time [s] in ``s``.
+        t: Time of this sample [s] (the measurement's stamp).
+        nominal: The control period T [s].
+    """
+    prev = s[slot]
+    s[slot] = t
+    dt = t - prev
+    if not dt > 0.0 or abs(dt - nominal) <= NOMINAL_INTERVAL_TOLERANCE * nominal:
+        return nominal
+    return dt
+
+
 @njit
 def derivative_step(y_prev: float, x_prev: float, x: float, tau: float,
                     period: float) -> float:

@@ -52,7 +52,7 @@ from hydroservo_ros.control import deadzone as dz
 from hydroservo_ros.control import kinds as K
 from hydroservo_ros.control.base import KernelController
 from hydroservo_ros.control.deadzone import track_edges
-from hydroservo_ros.control.filters import derivative_step, logistic
+from hydroservo_ros.control.filters import derivative_step, logistic, sample_interval
 from hydroservo_ros.model._jit import njit
 from hydroservo_ros.params import param, ParameterError
 import numpy as np
@@ -67,9 +67,10 @@ PARAM_SIZE = 17
 
 # State vector of the law (S_FAULT is kinds.FAULT). S_DZ_POS/S_DZ_NEG: the dead-zone
 # estimates the compensation uses (the configured ones unless deadzone = adaptive).
+# S_T_PREV: time of the previous sample [s] (filters.sample_interval).
 (S_FAULT, S_INIT, S_X_PREV, S_V_HAT, S_R_PREV, S_V_FF, S_INTEGRATOR, S_DZ_POS,
- S_DZ_NEG, S_DZ_TIMER, S_DZ_KNOWN) = range(11)
-STATE_SIZE = 11
+ S_DZ_NEG, S_DZ_TIMER, S_DZ_KNOWN, S_T_PREV) = range(12)
+STATE_SIZE = 12
 
 
 @dataclass(frozen=True)
@@ -192,7 +193,9 @@ def linear_law(p, s, t, meas, ref_pos, ref_vel):
         p: Parameter vector (see :func:`pack`).
         s: State vector (fault, init, x_prev, v_hat, r_prev, v_ff, integrator, dz+^, dz-^,
             evidence timer).
-        t: Time [s] (unused: the law runs at the fixed period p[P_PERIOD]).
+        t: Time of the sample [s]: the law discretizes with the interval since the previous
+            sample (:func:`~hydroservo_ros.control.filters.sample_interval`), the nominal
+            period p[P_PERIOD] where it is that within rounding.
         meas: (position [m], P1, P2, pump [Pa], load force [N]).
         ref_pos: Reference position x^0 [m].
         ref_vel: Reference velocity [m/s] (unused: Figure 1 differentiates x^0).
@@ -200,9 +203,9 @@ def linear_law(p, s, t, meas, ref_pos, ref_vel):
     Returns:
         Valve command in [-u_max, u_max].
     """
-    period = p[P_PERIOD]
     x = meas[0]
     if s[S_INIT] == 0.0:
+        s[S_T_PREV] = t - p[P_PERIOD]
         s[S_X_PREV] = x
         s[S_R_PREV] = ref_pos
         s[S_V_HAT] = 0.0
@@ -214,6 +217,7 @@ def linear_law(p, s, t, meas, ref_pos, ref_vel):
             s[S_DZ_KNOWN] = 1.0
         s[S_DZ_TIMER] = 0.0
         s[S_INIT] = 1.0
+    period = sample_interval(s, S_T_PREV, t, p[P_PERIOD])
     v_hat = derivative_step(s[S_V_HAT], s[S_X_PREV], x, p[P_TAU_V], period)
     v_ff = derivative_step(s[S_V_FF], s[S_R_PREV], ref_pos, p[P_TAU_FF], period)
     s[S_V_HAT] = v_hat

@@ -50,7 +50,7 @@ from hydroservo_ros.control import deadzone as dz
 from hydroservo_ros.control import kinds as K
 from hydroservo_ros.control.base import KernelController
 from hydroservo_ros.control.deadzone import track_edges
-from hydroservo_ros.control.filters import derivative_step
+from hydroservo_ros.control.filters import derivative_step, sample_interval
 from hydroservo_ros.model._jit import njit
 from hydroservo_ros.model.layout import orifice_gain
 from hydroservo_ros.model.valve import opening, psi
@@ -76,9 +76,10 @@ CLASSIC, FEEDFORWARD, SIGMOID, SUPER_TWISTING = 0, 1, 2, 3
 # State vector of the law (S_FAULT is kinds.FAULT). S_ST_V: the super-twisting integrator v
 # [nu]; S_ST_DIR: sign of the last flow command (branch of H0/H1 for the implicit step);
 # S_X_PREV, S_V_HAT: the velocity estimate of the adaptive dead zone; S_DZ_*: its estimates.
+# S_T_PREV: time of the previous sample [s] (filters.sample_interval).
 (S_FAULT, S_INIT, S_R_PREV, S_V_FF, S_ST_V, S_ST_DIR, S_X_PREV, S_V_HAT, S_DZ_POS, S_DZ_NEG,
- S_DZ_TIMER, S_DZ_KNOWN) = range(12)
-STATE_SIZE = 12
+ S_DZ_TIMER, S_DZ_KNOWN, S_T_PREV) = range(13)
+STATE_SIZE = 13
 
 #: Catalog name of each variant.
 CATALOG_NAMES = {'classic': 'smc', 'feedforward': 'smc_ff', 'sigmoid': 'smc_ff_sigmoid',
@@ -344,7 +345,9 @@ def smc_law(p, s, t, meas, ref_pos, ref_vel):
     Args:
         p: Parameter vector (see :func:`pack`).
         s: State vector (fault, init, r_prev, v_ff, st_v, st_dir).
-        t: Time [s] (unused).
+        t: Time of the sample [s]: the feed-forward's derivative, the dead-zone estimator
+            and the super-twisting step use the interval since the previous sample
+            (:func:`~hydroservo_ros.control.filters.sample_interval`).
         meas: (position [m], P1, P2, pump [Pa], load force [N]).
         ref_pos: Reference position x^0 [m].
         ref_vel: Reference velocity [m/s] (unused: the feed-forward differentiates x^0).
@@ -354,6 +357,7 @@ def smc_law(p, s, t, meas, ref_pos, ref_vel):
     """
     x = meas[0]
     if s[S_INIT] == 0.0:
+        s[S_T_PREV] = t - p[P_PERIOD]
         s[S_R_PREV] = ref_pos
         s[S_V_FF] = 0.0
         s[S_ST_V] = 0.0
@@ -366,14 +370,15 @@ def smc_law(p, s, t, meas, ref_pos, ref_vel):
             s[S_DZ_KNOWN] = 1.0
         s[S_DZ_TIMER] = 0.0
         s[S_INIT] = 1.0
-    v_ff = derivative_step(s[S_V_FF], s[S_R_PREV], ref_pos, p[P_TAU_FF], p[P_PERIOD])
+    period = sample_interval(s, S_T_PREV, t, p[P_PERIOD])
+    v_ff = derivative_step(s[S_V_FF], s[S_R_PREV], ref_pos, p[P_TAU_FF], period)
     s[S_V_FF] = v_ff
     s[S_R_PREV] = ref_pos
     e = ref_pos - x
     variant = p[P_VARIANT]
     u_max = p[P_U_MAX]
     if variant == SUPER_TWISTING:
-        return _super_twisting(p, s, x, e, v_ff, meas, u_max)
+        return _super_twisting(p, s, x, e, v_ff, meas, u_max, period)
     if variant == SIGMOID:
         switch = sigmoid(e, p[P_EPS])
     else:
@@ -389,24 +394,24 @@ def smc_law(p, s, t, meas, ref_pos, ref_vel):
         nu += h_ratio(p, x, v_ff, meas[1], meas[2], meas[3]) * v_ff
     cmd = min(max(psi(nu), -u_max), u_max)
     if adaptive:
-        v_hat = derivative_step(s[S_V_HAT], s[S_X_PREV], x, p[P_TAU_V], p[P_PERIOD])
+        v_hat = derivative_step(s[S_V_HAT], s[S_X_PREV], x, p[P_TAU_V], period)
         s[S_V_HAT] = v_hat
         s[S_X_PREV] = x
         track_edges(s, S_DZ_POS, S_DZ_NEG, S_DZ_TIMER, cmd, v_hat, p[P_DZ_RATE], p[P_DZ_HOLD],
-                    p[P_DZ_STILL], p[P_DZ_MOVE], p[P_DZ_MAX], p[P_PERIOD])
+                    p[P_DZ_STILL], p[P_DZ_MOVE], p[P_DZ_MAX], period)
     return cmd
 
 
 @njit
-def _super_twisting(p, s, x, e, v_ff, meas, u_max):
+def _super_twisting(p, s, x, e, v_ff, meas, u_max, period):
     """Super-twisting law: nu = kp e + u_st + (H0/H1) v_ff, u_st on sigma = (H0/H1) e.
 
     With the feed-forward, e' = -(H1/H0) (kp e + u_st) + (H1/H0) w (eq 26), so in
     sigma = (H0/H1) e the loop is sigma' = -u_st + w - kp e as the super-twisting step
     assumes; k1 |e|^(1/2) = k1 (H1/H0)^(1/2) |sigma|^(1/2). Anti-windup: v is held when the
     command is saturated and the step would push it further, and clamped to the limit.
+    ``period`` is the interval since the previous sample [s].
     """
-    period = p[P_PERIOD]
     ff_ratio = h_ratio(p, x, v_ff, meas[1], meas[2], meas[3])
     st_ratio = h_ratio(p, x, s[S_ST_DIR], meas[1], meas[2], meas[3])
     sigma = st_ratio * e

@@ -23,8 +23,12 @@ When it computes
     of the measurements *is* the control period (1 kHz from plant_sim, the frame period on
     the rig), the command leaves with the smallest latency, and there is no beat between a
     control timer and the sensor stream (a timer would sometimes use a sample twice and
-    skip the next one). ``control_period`` is the nominal sample period the law is
-    discretized with; a watchdog timer publishes neutral when position messages stop.
+    skip the next one). ``control_period`` is the nominal sample period; the law's filters,
+    integrators and derivatives step by the real interval between the position samples'
+    header stamps (the nominal period where a sample has no stamp, or the interval equals it
+    within rounding: :func:`hydroservo_ros.control.filters.sample_interval`), so a late or
+    bunched sample is integrated over the time that really passed. A watchdog timer
+    publishes neutral when position messages stop.
 
 Inputs and safety
     The law gets the latest value of every sensor of its axis (position, both chamber
@@ -145,6 +149,8 @@ class ControllerNode(BenchNode):
         self._ref_ns = -(2 ** 62)
         self._blocked = True      # neutral until fresh data have arrived for recovery_time
         self._good_since: int | None = None
+        self._sample_s: float | None = None   # time of the last sample the law saw [s]
+        self._epoch_ns: int | None = None     # the law's time 0: the first sample
         self._state = WAITING
         self._reason = 'no data yet'
         self._episode_reasons: set[str] = set()   # logged since control last resumed
@@ -332,12 +338,27 @@ class ControllerNode(BenchNode):
             self.get_logger().info(f'inputs fresh and finite for '
                                    f'{self._options.recovery_time:g} s: controller reset, '
                                    'control resumed')
-        measurement = AxisMeasurement(t * 1e-9, self._meas[POSITION],
+        # The law's time is the sample's stamp (its instant on the plant or rig), so that its
+        # filters use the real interval between samples (control.filters.sample_interval);
+        # staleness and timing are judged on receive times above. An unstamped sample (stamp
+        # 0) carries no timing: the law then steps by the nominal period. Seconds since the
+        # node's first sample, not since the epoch: a double near 1.8e9 s resolves 0.24 us,
+        # 0.024 % of a 1 ms period.
+        if self._epoch_ns is None:
+            self._epoch_ns = stamp_ns or t
+        if stamp_ns:
+            sample_s = (stamp_ns - self._epoch_ns) * 1e-9
+        elif self._sample_s is not None:
+            sample_s = self._sample_s + self._period
+        else:
+            sample_s = (t - self._epoch_ns) * 1e-9
+        self._sample_s = sample_s
+        measurement = AxisMeasurement(sample_s, self._meas[POSITION],
                                       self._value(PRESSURE_BOTTOM, t),
                                       self._value(PRESSURE_ROD, t),
                                       self._value(PRESSURE_PUMP, t),
                                       self._value(LOAD_FORCE, t))
-        u = self.controller.update(t * 1e-9, measurement,
+        u = self.controller.update(sample_s, measurement,
                                    Reference(self._ref_pos, self._ref_vel))
         if self.controller.fault or not math.isfinite(u):
             self._counts['faults'] += 1
