@@ -168,3 +168,17 @@ def test_tune_gains_lists_only_numeric_parameters(tmp_path, capsys):
     choices = capsys.readouterr().err.split('choose among ')[1].strip().split(', ')
     assert 'kp' in choices and 'epsilon' in choices
     assert not {'variant', 'h_ratio', 'deadzone', 'st_discretization'} & set(choices), choices
+
+
+@pytest.mark.parametrize('command', ['bench', 'compare'])
+def test_help_names_every_default(command):
+    """Each option with a default value says it in its help text (issue 11: bench --help)."""
+    import argparse
+    import importlib
+    from hydroservo_ros.__main__ import COMMANDS
+    parser = argparse.ArgumentParser()
+    importlib.import_module(COMMANDS[command][0]).add_arguments(parser)
+    silent = [a.option_strings[0] for a in parser._actions
+              if a.option_strings and a.default not in (None, False, argparse.SUPPRESS)
+              and 'default' not in (a.help or '')]
+    assert not silent, f'{command} --help gives no default for {silent}'

@@ -72,9 +72,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--ros', action='store_true',
                         help='measure the real-time ROS graph instead (needs rclpy)')
     parser.add_argument('--executors', default='events,single',
-                        help='--ros: executors to run, comma separated (events, single)')
+                        help='--ros: executors to run, comma separated, from events and '
+                             'single (default: %(default)s)')
     parser.add_argument('--node-controller', choices=('smc', 'linear'), default='smc',
-                        help='--ros: controller node (its shipped parameter file)')
+                        help='--ros: controller node, with its shipped parameter file '
+                             '(default: %(default)s)')
     parser.add_argument('--keep', type=Path, default=None, metavar='DIR',
                         help="--ros: keep each run's bag and node logs in DIR/<executor> "
                              '(default: a temporary directory, removed)')
