@@ -33,6 +33,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 import importlib
+import math
 from typing import Any, Callable, Sequence, Union
 
 from hydroservo_ros import topics
@@ -170,20 +171,32 @@ class MessageTypes:
     def joint_state(self, stamp: Stamp, name: Sequence[str],
                     position: Sequence[float] | np.ndarray,
                     velocity: Sequence[float] | np.ndarray | None = None,
-                    frame_id: str = '') -> Any:
-        """sensor_msgs/msg/JointState (position topics and references).
+                    frame_id: str = '',
+                    effort: Sequence[float] | np.ndarray | None = None) -> Any:
+        """sensor_msgs/msg/JointState (position topics, references and valve commands).
 
         Args:
             stamp: Header stamp [s].
             name: Joint names (one per position value).
-            position: Positions [m].
+            position: Positions [m], or None for an empty array.
             velocity: Velocities [m/s], or None for an empty array.
             frame_id: Header frame id.
+            effort: Efforts (the valve command in [-1, 1]), or None for an empty array.
         """
         return self.get(topics.JOINT_STATE)(
             header=self.header(stamp, frame_id), name=[str(n) for n in name],
             position=_float_array(position), velocity=_float_array(velocity),
-            effort=_EMPTY.copy())
+            effort=_float_array(effort))
+
+    def valve_command(self, stamp: Stamp, axis: str, value: float) -> Any:
+        """/<axis>/valve_cmd: the PWM ``value`` in [-1, 1] as ``effort[0]`` of joint ``axis``.
+
+        Args:
+            stamp: The header stamp of the position sample the command answers [s].
+            axis: The axis (the joint's name).
+            value: Valve PWM duty in [-1, 1].
+        """
+        return self.joint_state(stamp, [axis], None, None, '', [float(value)])
 
     def fluid_pressure(self, stamp: Stamp, pressure: float, frame_id: str,
                        variance: float = 0.0) -> Any:
@@ -208,7 +221,7 @@ class MessageTypes:
                                                wrench=wrench)
 
     def float64(self, value: float) -> Any:
-        """std_msgs/msg/Float64 (valve command in [-1, 1])."""
+        """std_msgs/msg/Float64 (the valve command of older bags, in [-1, 1])."""
         return self.get(topics.FLOAT64)(data=float(value))
 
     def string(self, text: str) -> Any:
@@ -262,6 +275,52 @@ def read_wrench_force_z(msg: Any) -> tuple[float, float]:
 def read_float64(msg: Any) -> float:
     """Value of a std_msgs/msg/Float64."""
     return float(msg.data)
+
+
+def read_valve_command(msg: Any, axis: str = '') -> tuple[int, float]:
+    """(stamp [ns], PWM) of a valve command; NaN if it carries no value.
+
+    Reads the JointState command (``effort`` of joint ``axis``, else of the first joint) and
+    the unstamped std_msgs/Float64 of older bags (stamp 0).
+    """
+    if hasattr(msg, 'data'):
+        return 0, float(msg.data)
+    names = list(msg.name)
+    index = names.index(axis) if axis in names else 0
+    effort = msg.effort
+    value = float(effort[index]) if index < len(effort) else math.nan
+    return read_stamp_ns(msg), value
+
+
+#: Results of :func:`command_time_ns` besides a time.
+UNSTAMPED = 'unstamped'
+AHEAD = 'stamped ahead of the clock'
+
+
+def command_time_ns(stamp_ns: int, received_ns: int,
+                    max_ahead_ns: int) -> tuple[int | None, str]:
+    """Return the time a valve command counts its age from, on the clock of the samples.
+
+    A command is as old as the sample it answers: its stamp (the position sample's header
+    stamp, echoed by the controller) on the clock of the node that published that sample.
+    A command stamped 0 (a hand-made one, e.g. from ``ros2 topic pub``) carries no such time
+    and counts from its receipt (it cannot reveal a queued backlog). A stamp more than
+    ``max_ahead_ns`` after its receipt answers no sample of this clock (another clock, a
+    wrong stamp) and is refused.
+
+    Args:
+        stamp_ns: The command's header stamp [ns].
+        received_ns: Its receipt time, on the same clock [ns].
+        max_ahead_ns: The largest accepted lead of the stamp over the receipt [ns].
+
+    Returns:
+        (time [ns] or None when refused, '' or :data:`UNSTAMPED` or :data:`AHEAD`).
+    """
+    if stamp_ns == 0:
+        return received_ns, UNSTAMPED
+    if stamp_ns - received_ns > max_ahead_ns:
+        return None, AHEAD
+    return stamp_ns, ''
 
 
 def read_string(msg: Any) -> str:

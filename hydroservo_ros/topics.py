@@ -21,7 +21,9 @@ Shared by the simulator, the CAN bridge, the controllers, the recorder and the b
 * /pump/pressure: sensor_msgs/msg/FluidPressure [Pa abs]
 * /<axis>/load_cell: geometry_msgs/msg/WrenchStamped, force.z [N]
 * /<axis>/reference: sensor_msgs/msg/JointState, position [m] and velocity [m/s]
-* /<axis>/valve_cmd: std_msgs/msg/Float64, PWM in [-1, 1]
+* /<axis>/valve_cmd: sensor_msgs/msg/JointState, the valve PWM in [-1, 1] as ``effort[0]`` of
+  joint ``<axis>``; its header stamp is the stamp of the position sample the command answers
+  (:data:`VALVE_COMMAND`)
 * /diagnostics: diagnostic_msgs/msg/DiagnosticArray
 * /hydroservo/config: std_msgs/msg/String (latched), the run configuration as YAML
 """
@@ -34,6 +36,14 @@ JOINT_STATE = 'sensor_msgs/msg/JointState'
 FLUID_PRESSURE = 'sensor_msgs/msg/FluidPressure'
 WRENCH_STAMPED = 'geometry_msgs/msg/WrenchStamped'
 FLOAT64 = 'std_msgs/msg/Float64'
+#: Type of /<axis>/valve_cmd: a stamped command (std_msgs/Float64 carries no time). Its stamp
+#: is the header stamp of the position sample it was computed from, on the clock of whoever
+#: published that sample (plant_sim, can_bridge). That node thus ages the command on its own
+#: clock, whatever the controller's host: a command answering an old sample is old, however
+#: late it arrives (a queued backlog never looks fresh), and the stamp says which sample the
+#: command answers. Bags with the older Float64 commands are still read
+#: (:func:`hydroservo_ros.experiment.bag.read_bag`).
+VALVE_COMMAND = JOINT_STATE
 STRING = 'std_msgs/msg/String'
 DIAGNOSTIC_ARRAY = 'diagnostic_msgs/msg/DiagnosticArray'
 
@@ -88,7 +98,7 @@ def all_topics(axes: tuple[str, ...] = AXES) -> dict[str, str]:
     out = sensor_topics(axes)
     for axis in axes:
         out[reference(axis)] = JOINT_STATE
-        out[valve_cmd(axis)] = FLOAT64
+        out[valve_cmd(axis)] = VALVE_COMMAND
     out[DIAGNOSTICS] = DIAGNOSTIC_ARRAY
     out[CONFIG] = STRING
     return out

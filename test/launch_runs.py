@@ -63,7 +63,7 @@ NS = 1_000_000_000
 def bag_rows(bag: Path, topic: str, stamped: bool = True) -> list[tuple[int, int]]:
     """Return (header stamp, bag receive time) [ns] of the messages on ``topic`` in ``bag``.
 
-    With ``stamped`` false (std_msgs/Float64 has no header) the stamp is the receive time.
+    With ``stamped`` false the stamp is the receive time.
     """
     from rosbags.highlevel import AnyReader
     from rosbags.typesys import get_typestore, Stores

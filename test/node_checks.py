@@ -174,6 +174,14 @@ def joint_state(axis: str, position: float, velocity: float | None = None,
     return msg
 
 
+def valve_command(axis: str, value: float, stamp_ns: int = 0) -> Any:
+    """Return a /<axis>/valve_cmd message: ``effort[0]``, stamped ``stamp_ns`` (0: unstamped)."""
+    from sensor_msgs.msg import JointState
+    msg = JointState(name=[axis], effort=[float(value)])
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(stamp_ns), 1_000_000_000)
+    return msg
+
+
 def pressure(value: float) -> Any:
     """Return a sensor_msgs/FluidPressure."""
     from sensor_msgs.msg import FluidPressure
@@ -241,7 +249,6 @@ class ControllerRig:
     def __init__(self, ros: Any, axis: str = 'compression', timeout: float = 20.0) -> None:
         """Prepare the inputs of ``axis`` and collect its valve commands."""
         from sensor_msgs.msg import FluidPressure, JointState
-        from std_msgs.msg import Float64
         self.ros = ros
         self.axis = axis
         self.timeout = timeout
@@ -251,7 +258,9 @@ class ControllerRig:
         self.send_reference = True
         self.send_position = True
         self.send_pressures = True
-        self._commands = ros.collect(topics.valve_cmd(axis), Float64)
+        self.position_stamp_ns = 0     # stamp of the last position sample (0: unstamped)
+        self.stamp_step_ns = 0         # with a step, each position is stamped one step later
+        self._commands = ros.collect(topics.valve_cmd(axis), JointState)
         publishers = [ros.publisher(topics.reference(axis), JointState),
                       ros.publisher(topics.pressure_bottom(axis), FluidPressure),
                       ros.publisher(topics.pressure_rod(axis), FluidPressure),
@@ -273,7 +282,10 @@ class ControllerRig:
             ros.publish(topics.pressure_rod(axis), pressure(self.p2))
             ros.publish(topics.PUMP_PRESSURE, pressure(self.pump))
         if self.send_position:
-            ros.publish(topics.position(axis), joint_state(axis, self.position))
+            if self.stamp_step_ns:
+                self.position_stamp_ns += self.stamp_step_ns
+            ros.publish(topics.position(axis), joint_state(axis, self.position,
+                                                           stamp_ns=self.position_stamp_ns))
 
     def step(self, period: float = 1e-3) -> bool:
         """Publish one sample; spin ``period`` and until its command came (False: none came).
@@ -327,7 +339,12 @@ class ControllerRig:
 
     def commands(self) -> list[float]:
         """Return every valve command received so far."""
-        return [m.data for m in self._commands]
+        return [m.effort[0] for m in self._commands]
+
+    def command_stamps(self) -> list[int]:
+        """Return the header stamps [ns] of every valve command received so far."""
+        return [m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
+                for m in self._commands]
 
 
 class LifecycleClient:

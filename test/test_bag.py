@@ -118,11 +118,29 @@ def test_builders_with_rosbags_types():
     assert messages.read_float64(roundtrip(TYPES.float64(-0.75))) == -0.75
     assert messages.read_string(roundtrip(TYPES.string('a: 1\n'))) == 'a: 1\n'
 
+    cmd = roundtrip(TYPES.valve_command((7, 5), 'traction', -0.5))
+    assert (cmd.name, cmd.position.size, cmd.velocity.size) == (['traction'], 0, 0)
+    assert messages.read_valve_command(cmd, 'traction') == (7_000_000_005, -0.5)
+    assert messages.read_valve_command(TYPES.float64(0.25)) == (0, 0.25)   # older bags
+    empty = TYPES.joint_state(1.0, ['traction'], None)
+    assert np.isnan(messages.read_valve_command(empty, 'traction')[1])
+
     statuses = [messages.DiagnosticStatusData(messages.OK, 'n1', 'OK', 'hw1', {'k': 'v'}),
                 messages.DiagnosticStatusData(messages.ERROR, 'n2', 'bad', 'hw2')]
     diag = roundtrip(TYPES.diagnostic_array(4.0, statuses))
     assert diag.status[1].level == TS.types[messages.DIAGNOSTIC_STATUS].ERROR == 2
     assert messages.read_diagnostic_array(diag) == (4.0, statuses)
+
+
+@pytest.mark.parametrize('stamp, received, expected', [
+    (900, 1000, (900, '')),                        # answers an older sample: ages from it
+    (1000, 1000, (1000, '')),
+    (1050, 1000, (1050, '')),                      # ahead by no more than the tolerance
+    (1051, 1000, (None, messages.AHEAD)),          # answers no sample of this clock
+    (0, 1000, (1000, messages.UNSTAMPED)),         # hand-made: from its receipt
+])
+def test_command_time(stamp, received, expected):
+    assert messages.command_time_ns(stamp, received, 50) == expected
 
 
 def test_builders_with_the_real_ros_messages():
@@ -183,6 +201,12 @@ def test_vectorised_cdr_matches_rosbags(frame_id):
         assert_array_equal(decoded['sec'], sec)
         for key, col in cols.items():
             assert_array_equal(decoded[key], col)
+    command = bagmod._command_template(TS, TYPES, ['traction'], '')
+    data = command.serialize({'sec': sec, 'nanosec': nanosec, 'effort': vals[:, 0]})
+    for k in range(n):
+        assert data[k] == TS.serialize_cdr(TYPES.valve_command(st(k), 'traction', vals[k, 0]),
+                                           topics.VALVE_COMMAND)
+    assert_array_equal(command.deserialize(data)['effort'], vals[:, 0])
     f64 = bagmod._float64_template(TS, TYPES)
     assert f64.serialize({'data': vals[:, 0]}) == [
         TS.serialize_cdr(TYPES.float64(v), topics.FLOAT64) for v in vals[:, 0]]
@@ -231,8 +255,10 @@ def test_write_bag_topics_counts_values_qos(tmp_path):
         assert_array_equal([m.position[0] for _, m in ref], a.reference_position)
         assert_array_equal([m.velocity[0] for _, m in ref], a.reference_velocity)
         cmd = msgs[topics.valve_cmd(axis)]
-        assert_array_equal([m.data for _, m in cmd], a.command)
+        assert_array_equal([m.effort[0] for _, m in cmd], a.command)
+        assert [messages.read_stamp_ns(m) for _, m in cmd] == t_ns  # the sample it answers
         assert [s for s, _ in cmd] == t_ns
+        assert cmd[0][1].name == [axis] and cmd[0][1].position.size == 0
     assert_array_equal([m.fluid_pressure for _, m in msgs[topics.PUMP_PRESSURE]],
                        rec.axes['compression'].measurement[:, 3])
 
@@ -396,6 +422,45 @@ def write_rig_bag(path, two_joints=False):
                 writer.write(cconn, stamp, TS.serialize_cdr(TYPES.float64(0.01 * k),
                                                             topics.FLOAT64))
     return pos_t, cmd_t
+
+
+def test_read_stamped_commands_at_the_sample_they_answer(tmp_path):
+    """A command is placed at its stamp, however late it was received (and by receipt order)."""
+    pos_t = EPOCH_NS + np.arange(200) * 1_000_000
+    with Writer(tmp_path / 'rig', version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        pconn = writer.add_connection('/compression/position', topics.JOINT_STATE,
+                                      typestore=TS)
+        cconn = writer.add_connection('/compression/valve_cmd', topics.VALVE_COMMAND,
+                                      typestore=TS)
+        late = [7_300_000 if k % 50 == 10 else 300_000 for k in range(200)]
+        events = [(int(s), 0, k) for k, s in enumerate(pos_t)]
+        events += [(int(s) + late[k], 1, k) for k, s in enumerate(pos_t) if k % 2 == 0]
+        for stamp, kind, k in sorted(events):
+            st = (int(pos_t[k]) // 10**9, int(pos_t[k]) % 10**9)
+            if kind == 0:
+                writer.write(pconn, stamp, TS.serialize_cdr(
+                    TYPES.joint_state(st, ['compression'], [0.1]), topics.JOINT_STATE))
+            else:
+                msg = TYPES.valve_command(st, 'compression', 1e-3 * k)
+                writer.write(cconn, stamp, TS.serialize_cdr(msg, topics.VALVE_COMMAND))
+    a = read_bag(tmp_path / 'rig').axes['compression']
+    k = np.arange(200)
+    assert_allclose(a.command, 1e-3 * (k - k % 2))     # row k: the command answering k
+
+
+def test_read_bag_refuses_two_types_on_the_command_topic(tmp_path):
+    with Writer(tmp_path / 'mixed', version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        pconn = writer.add_connection('/compression/position', topics.JOINT_STATE,
+                                      typestore=TS)
+        writer.write(pconn, 1, TS.serialize_cdr(TYPES.joint_state(0.0, ['compression'], [0.1]),
+                                                topics.JOINT_STATE))
+        for msgtype, msg in ((topics.FLOAT64, TYPES.float64(0.1)),
+                             (topics.VALVE_COMMAND, TYPES.valve_command(0.0, 'compression', 0))):
+            conn = writer.add_connection('/compression/valve_cmd', msgtype, typestore=TS)
+            writer.write(conn, 2, TS.serialize_cdr(msg, msgtype))
+    with pytest.raises(BagError, match='/compression/valve_cmd has type '
+                       'sensor_msgs/msg/JointState, std_msgs/msg/Float64'):
+        read_bag(tmp_path / 'mixed')
 
 
 @pytest.mark.parametrize('two_joints', [False, True])

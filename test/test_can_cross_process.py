@@ -137,10 +137,9 @@ import json, signal, sys, time
 from pathlib import Path
 sys.path.insert(0, sys.argv[1])                  # the test helpers
 from hydroservo_ros import topics
-from node_checks import LifecycleClient
+from node_checks import LifecycleClient, valve_command
 from ros_harness import NodeProcess, RosGraph
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64
 params, signum, log_dir = sys.argv[2], getattr(signal, sys.argv[3]), Path(sys.argv[4])
 ros = RosGraph()
 node = NodeProcess(['can_bridge', '--ros-args', '--params-file', params], log_dir)
@@ -149,17 +148,17 @@ try:
     lc = LifecycleClient(ros, '/can_bridge', timeout=60.0)
     out['configured'] = lc.change('configure') and lc.change('activate')
     position = ros.collect(topics.position('compression'), JointState)
-    cmd = ros.publisher(topics.valve_cmd('compression'), Float64)
+    cmd = ros.publisher(topics.valve_cmd('compression'), JointState)
     ros.wait_for_subscribers(topics.valve_cmd('compression'), timeout=30.0)
     out['samples_flowing'] = ros.spin_until(lambda: len(position) > 50, timeout=30.0)
     end = time.monotonic() + 1.0
     while time.monotonic() < end:
-        cmd.publish(Float64(data=0.3))
+        cmd.publish(valve_command('compression', 0.3, time.time_ns()))
         ros.spin_for(0.002)
     node.send_signal(signum)
     end = time.monotonic() + 30.0
     while node.proc.poll() is None and time.monotonic() < end:   # commands and samples go on
-        cmd.publish(Float64(data=0.3))
+        cmd.publish(valve_command('compression', 0.3, time.time_ns()))
         ros.spin_for(0.002)
     out['rc'] = node.proc.wait(timeout=15.0)
     out['samples'] = len(position)

@@ -48,10 +48,11 @@ from hydroservo_ros.nodes.common import sensor_outputs
 from hydroservo_ros.nodes.plant_sim import PlantSimNode
 from hydroservo_ros.params import flatten_mapping, ParameterError, read_ros_params
 from node_checks import (BUILTIN_TOPICS, check_endpoints, check_parameters,
-                         collect_diagnostics, CONFIG, diagnostics_levels, LifecycleClient)
+                         collect_diagnostics, CONFIG, diagnostics_levels, LifecycleClient,
+                         valve_command)
 import pytest
 from rclpy.lifecycle import LifecyclePublisher
-from std_msgs.msg import Float64
+from sensor_msgs.msg import JointState
 import yaml
 
 NODE = '/can_bridge'
@@ -96,12 +97,14 @@ def start(ros, path, threaded_rx=True):
 def command_inputs(ros):
     """Create the probe's valve_cmd publishers and wait until the node subscribes to them."""
     for axis in AXES:
-        ros.publisher(topics.valve_cmd(axis), Float64)
+        ros.publisher(topics.valve_cmd(axis), JointState)
         ros.wait_for_subscribers(topics.valve_cmd(axis))
 
 
-def send_command(ros, axis, value):
-    ros.publish(topics.valve_cmd(axis), Float64(data=float(value)))
+def send_command(ros, axis, value, stamp_ns=None):
+    """Publish a command stamped ``stamp_ns`` (None: now, as answering a fresh sample)."""
+    stamp_ns = time.time_ns() if stamp_ns is None else stamp_ns
+    ros.publish(topics.valve_cmd(axis), valve_command(axis, value, stamp_ns))
 
 
 def drive(ros, seconds, **commands):
@@ -423,6 +426,53 @@ def test_stopping_commands_gives_neutral_after_command_timeout_with_a_warning_on
         rx.shutdown()
 
 
+def test_a_command_is_as_old_as_the_sample_it_answers(ros, tmp_path):
+    """A backlog of commands answering old samples is sent as neutral (issue 15 item 1)."""
+    ch = channel('age')
+    node, lc = start(ros, bridge_file(tmp_path, ch, command_timeout=0.5))
+    rx = peer(ch)
+    codec = new_codec()
+
+    def sent(seconds, value, age_s):
+        drain(rx)
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            send_command(ros, 'compression', value, time.time_ns() - int(age_s * 1e9))
+            ros.spin_for(PERIOD)
+        return command_values(codec, drain(rx), 'compression')
+
+    try:
+        assert lc.change('configure') and lc.change('activate')
+        command_inputs(ros)
+        # Arriving now, but answering samples 1 s old (a stalled controller's queue): neutral.
+        backlog = sent(0.4, 0.5, 1.0)
+        assert len(backlog) >= 10 and set(backlog) == {0.0}, backlog
+        assert node._counts['commands_forwarded'] > 50
+        # Answering the newest samples: forwarded.
+        fresh = sent(0.4, 0.5, 0.0)
+        assert fresh[-1] == pytest.approx(0.5, abs=PWM_LSB), fresh
+        # Back to a backlog: neutral again at the next tick, not after command_timeout.
+        stale = sent(0.2, 0.5, 1.0)
+        assert stale[-1] == 0.0 and stale.count(0.0) >= len(stale) - 3, stale
+        # Stamped 2 s ahead of the bridge's clock: refused (neutral), counted.
+        ahead = sent(0.3, 0.5, -2.0)
+        assert set(ahead[3:]) == {0.0}, ahead
+        assert node._command_clock.counts['commands_ahead'] > 10
+        # Unstamped (hand-made): aged from its receipt, forwarded, warned once.
+        for _ in range(5):
+            send_command(ros, 'compression', 0.25, 0)
+            ros.spin_for(PERIOD)
+        ros.spin_for(5 * PERIOD)
+        assert command_values(codec, drain(rx), 'compression')[-1] == pytest.approx(
+            0.25, abs=PWM_LSB)
+        assert node._command_clock.counts['commands_unstamped'] == 5
+        assert len(ros.logs(name='can_bridge', severity='WARN',
+                            contains='unstamped command (stamp 0)')) == 1
+        assert lc.change('shutdown')
+    finally:
+        rx.shutdown()
+
+
 @pytest.mark.parametrize('transition', ['deactivate', 'cleanup', 'shutdown'])
 def test_deactivate_cleanup_and_shutdown_put_neutral_frames_on_the_bus(ros, tmp_path,
                                                                        transition):
@@ -695,7 +745,7 @@ def test_process_stops_on_signal_with_neutral_frames_and_exit_code_0(ros, proces
     lc = LifecycleClient(ros, NODE, timeout=60.0)            # the process may start slowly
     assert lc.change('configure') and lc.change('activate'), proc.output()
     for axis in AXES:
-        ros.publisher(topics.valve_cmd(axis), Float64)
+        ros.publisher(topics.valve_cmd(axis), JointState)
         ros.wait_for_subscribers(topics.valve_cmd(axis), timeout=30.0)
     drive(ros, 0.5, compression=0.3, traction=-0.3)
     proc.send_signal(signum)

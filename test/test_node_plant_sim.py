@@ -31,7 +31,7 @@ from hydroservo_ros.model.plant import BenchPlant
 from hydroservo_ros.nodes.options import PLANT_SIM_READ_ONLY, PlantSimOptions
 from node_checks import (check_defaults_match_yaml, check_endpoints, check_parameters,
                          collect_diagnostics, CONFIG, diagnostics_levels, ros_args,
-                         yaml_values)
+                         valve_command, yaml_values)
 import numpy as np
 import pytest
 
@@ -63,9 +63,9 @@ def _series(msgs):
     return np.array([p[0] for p in pairs]), np.array([p[1] for p in pairs])
 
 
-def _command(ros, axis, value):
-    from std_msgs.msg import Float64
-    ros.publish(topics.valve_cmd(axis), Float64(data=float(value)))
+def _command(ros, axis, value, stamp_ns=0):
+    """Publish a valve command stamped ``stamp_ns`` (0: unstamped, aged from its receipt)."""
+    ros.publish(topics.valve_cmd(axis), valve_command(axis, value, stamp_ns))
 
 
 def _plant(ros, processes, positions):
@@ -78,11 +78,11 @@ def _plant(ros, processes, positions):
     published before its reader matched is not delivered.
     """
     from diagnostic_msgs.msg import DiagnosticArray
-    from std_msgs.msg import Float64
+    from sensor_msgs.msg import JointState
     collect_diagnostics(ros)
     proc = processes(['plant_sim', *ros_args(BENCH, YAML)])
     assert ros.spin_until(lambda: len(positions) > 0, timeout=60.0), proc.output()
-    writers = [ros.publisher(topics.valve_cmd(axis), Float64) for axis in AXES]
+    writers = [ros.publisher(topics.valve_cmd(axis), JointState) for axis in AXES]
     assert ros.spin_until(lambda: all(w.get_subscription_count() >= 1 for w in writers),
                           timeout=30.0), 'the command readers did not match'
     readers = [s for s in ros.probe.subscriptions if s.topic_name == topics.DIAGNOSTICS
@@ -201,6 +201,45 @@ def _diagnostics_triples(diagnostics):
         if {'simulation', 'compression', 'traction'} <= set(by_name):
             out.append((by_name['simulation'], by_name['compression'], by_name['traction']))
     return out
+
+
+def test_a_command_is_as_old_as_the_sample_it_answers(ros, processes):
+    """Commands queued behind a stalled controller are stale on arrival (issue 15 item 1)."""
+    positions = _positions(ros)
+    diagnostics = collect_diagnostics(ros)
+    proc = _plant(ros, processes, positions)
+    _diagnostics_period(ros)
+    assert ros.set_parameter('plant_sim', 'command_timeout', 0.5) == 'Set parameter successful'
+
+    def drive(seconds, value, age_ns, axis='compression'):
+        start_ns = max(_stamp(m) for m in positions)
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            newest = max(_stamp(m) for m in positions[-50:])
+            _command(ros, axis, value, newest - age_ns)
+            ros.spin_for(0.01)
+        stamps, x = _series(positions)
+        return x[stamps > start_ns]
+
+    # A backlog: every command arrives at once but answers a sample 1.5 s old: neutral.
+    stale = drive(0.8, 0.6, 1_500_000_000)
+    assert stale.size > 100 and np.ptp(stale) < 2e-4, np.ptp(stale)
+    # Answering the newest sample (as a controller does): the axis moves.
+    fresh = drive(0.8, 0.6, 0)
+    assert np.ptp(fresh) > 1e-3, np.ptp(fresh)
+    # Stamped ahead of the plant's clock (it answers no sample of it): refused, neutral.
+    ahead = drive(0.8, 0.6, -2_000_000_000)
+    assert np.ptp(ahead[ahead.size // 2:]) < 2e-4, np.ptp(ahead)
+    # Unstamped: aged from its receipt, applied, warned once.
+    for _ in range(3):
+        _command(ros, 'traction', 0.0)
+        ros.spin_for(0.05)
+    values = _latest_statuses(ros, diagnostics, 'compression')['simulation']['values']
+    assert int(values['commands_ahead']) >= 10, values
+    assert int(values['commands_unstamped']) == 3, values
+    out = proc.output()
+    assert out.count('/compression/valve_cmd: command stamped') == 1, out
+    assert out.count('/traction/valve_cmd: unstamped command (stamp 0)') == 1, out
 
 
 def test_stale_and_nan_commands_mean_neutral(ros, processes):

@@ -29,7 +29,7 @@ from hydroservo_ros.model.measurement import AXES
 from hydroservo_ros.nodes.options import RECORDER_READ_ONLY, RecorderParams
 from node_checks import (check_defaults_match_yaml, check_endpoints, check_parameters,
                          collect_diagnostics, CONFIG, joint_state, node_statuses, pressure,
-                         ros_args)
+                         ros_args, valve_command)
 import numpy as np
 import pytest
 import yaml
@@ -64,9 +64,8 @@ def _node(ros, tmp_path, **changes):
 def _writers(ros):
     """Return the probe's publishers of the fed topics once each matched a reader."""
     from sensor_msgs.msg import FluidPressure, JointState
-    from std_msgs.msg import Float64
     types = {topics.reference(AXIS): JointState, topics.position(AXIS): JointState,
-             topics.valve_cmd(AXIS): Float64}
+             topics.valve_cmd(AXIS): JointState}
     writers = [ros.publisher(t, types.get(t, FluidPressure)) for t in FED]
     assert ros.spin_until(lambda: all(w.get_subscription_count() >= 1 for w in writers),
                           timeout=30.0), 'the recorder did not match the probe'
@@ -78,7 +77,6 @@ def _writers(ros):
 
 def _feed(ros, count=200, period=0.01):
     """Publish the topics of one axis like the bench does, every ``period``; stamps 1 s + kT."""
-    from std_msgs.msg import Float64
     _writers(ros)
     for k in range(count):
         stamp = 1_000_000_000 + k * 10_000_000
@@ -89,7 +87,7 @@ def _feed(ros, count=200, period=0.01):
             msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
             ros.publish(topic, msg)
         ros.publish(topics.position(AXIS), joint_state(AXIS, 0.2 + 1e-4 * k, None, stamp))
-        ros.publish(topics.valve_cmd(AXIS), Float64(data=0.1))
+        ros.publish(topics.valve_cmd(AXIS), valve_command(AXIS, 0.1, stamp))
         ros.spin_for(period)
 
 
@@ -230,15 +228,15 @@ def test_unknown_topic_is_refused(processes, tmp_path):
 def test_a_topic_with_publishers_but_no_message_is_reported(ros, tmp_path):
     """A publisher the recorder cannot hear (here: best effort against its reliable reader)."""
     from rclpy.qos import QoSProfile, ReliabilityPolicy
-    from std_msgs.msg import Float64
+    from sensor_msgs.msg import JointState
     node = _node(ros, tmp_path, diagnostics_period=0.2)
     arrays = collect_diagnostics(ros)
     topic = topics.valve_cmd(AXIS)
-    deaf = ros.publisher(topic, Float64, QoSProfile(depth=10,
-                                                    reliability=ReliabilityPolicy.BEST_EFFORT))
+    deaf = ros.publisher(topic, JointState,
+                         QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
     assert ros.spin_until(lambda: node.count_publishers(topic) >= 1, timeout=10.0)
     for _ in range(20):
-        deaf.publish(Float64(data=0.1))
+        deaf.publish(valve_command(AXIS, 0.1))
         ros.spin_for(0.05)
 
     def reported():

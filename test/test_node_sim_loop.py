@@ -97,7 +97,6 @@ def _closed_loop(tmp, config, rate, seconds):
     """
     from ros_harness import NodeProcess, RosGraph
     from sensor_msgs.msg import JointState
-    from std_msgs.msg import Float64
     bag = tmp / 'bag'
     # A domain of its own, outside conftest.py's 1-100: other test sessions on the machine
     # (random domains in 1-100) run plant_sim and controllers too, and one in the same domain
@@ -108,7 +107,7 @@ def _closed_loop(tmp, config, rate, seconds):
     procs = {}
     try:
         plain = {axis: ros.collect(topics.position(axis), JointState) for axis in AXES}
-        commands = ros.collect(topics.valve_cmd(AXIS), Float64)
+        commands = ros.collect(topics.valve_cmd(AXIS), JointState)
 
         def start(name, *args):
             procs[name] = NodeProcess([name, *args], log_dir=tmp / 'proc')
@@ -178,7 +177,7 @@ def _check_exits(loop):
         out = loop['procs'][name].output()
         assert text in out and 'Traceback' not in out, (name, out[-3000:])
     # The controller's last command, the one of its shutdown, is neutral.
-    assert loop['commands'] and loop['commands'][-1].data == 0.0
+    assert loop['commands'] and loop['commands'][-1].effort[0] == 0.0
 
 
 def _loop_rate(bag, start_ns, end_ns):

@@ -106,6 +106,23 @@ def test_measurement_leads_to_the_core_controllers_command(ros, tmp_path):
                                      for s in node_statuses(diagnostics, NAME)))
 
 
+def test_each_command_carries_the_stamp_of_the_sample_it_answers(ros, tmp_path):
+    """The stamp lets plant_sim and can_bridge age a command by its sample (issue 15 item 1)."""
+    ros.start(SmcControllerNode, params_file(tmp_path, YAML, NAME, **CALM))
+    rig = ControllerRig(ros)
+    rig.position_stamp_ns = 1_700_000_000 * 1_000_000_000
+    rig.stamp_step_ns = 1_000_000
+    before = len(rig.commands())
+    for k in range(200):
+        rig.position = 0.2 + 2.0e-5 * k
+        assert rig.step(), f'no command for sample {k}'
+    ros.spin_for(0.3)
+    sent = [rig.position_stamp_ns - (199 - k) * 1_000_000 for k in range(200)]
+    answered = [s for s in rig.command_stamps()[before:] if s in set(sent)]
+    assert answered == sent                          # one per sample, in order, its stamp
+    assert any(u != 0.0 for u in rig.commands()[-100:])   # the neutral ones and the computed
+
+
 def _count(ros, text):
     return len(ros.logs(name=NAME, severity='WARN', contains=text))
 

@@ -580,15 +580,20 @@ class BridgeCore:
 
     # -- commands -----------------------------------------------------------------------------
 
-    def set_command(self, axis: str, value: float, now: float | None = None) -> None:
+    def set_command(self, axis: str, value: float, now: float | None = None,
+                    stamp: float | None = None) -> None:
         """Set the valve command of ``axis`` (PWM in [-1, 1]) received at time ``now``.
 
-        NaN, infinite or out-of-range values are replaced by neutral (0.0) and counted.
+        NaN, infinite or out-of-range values are replaced by neutral (0.0) and counted. The
+        command's age, which the watchdog judges (``command_timeout``), runs from ``stamp``:
+        the instant of the sensor sample it answers, so a command that waited in a queue is
+        as old as its sample (issue: a backlog of queued commands must never look fresh).
 
         Args:
             axis: One of :data:`AXES`.
             value: Valve PWM duty in [-1, 1].
-            now: Time of the command [s] (bridge clock); None: ``clock()``.
+            now: Receipt time of the command [s] (bridge clock); None: ``clock()``.
+            stamp: The instant its age runs from [s] (bridge clock); None: ``now``.
 
         Raises:
             ValueError: for an unknown axis.
@@ -606,7 +611,7 @@ class BridgeCore:
             self.counters['invalid_command'] += 1
             self.log.warning('invalid valve command %r for %s replaced by neutral', value, axis)
             v = 0.0
-        self._commands[axis] = (v, now)
+        self._commands[axis] = (v, now if stamp is None else stamp)
 
     def tick(self, now: float | None = None) -> None:
         """One command period: receive (lockstep), supervise the bus, send one frame per axis.

@@ -332,6 +332,15 @@ def _wrench_template(ts: Any, types: messages.MessageTypes, frame_id: str) -> _C
     return _CdrTemplate(ts, topics.WRENCH_STAMPED, make, fields)
 
 
+def _command_template(ts: Any, types: messages.MessageTypes, name: list[str],
+                      frame_id: str) -> _CdrTemplate:
+    """/<axis>/valve_cmd: JointState with one effort (the PWM), stamped."""
+    def make(v: Mapping[str, Any]) -> Any:
+        return types.joint_state(_stamp(v), name, None, None, frame_id, [v['effort']])
+    return _CdrTemplate(ts, topics.VALVE_COMMAND, make,
+                        {'sec': '<i4', 'nanosec': '<u4', 'effort': '<f8'})
+
+
 def _float64_template(ts: Any, types: messages.MessageTypes) -> _CdrTemplate:
     return _CdrTemplate(ts, topics.FLOAT64, lambda v: types.float64(v['data']),
                         {'data': '<f8'})
@@ -376,8 +385,10 @@ def _axis_streams(ts: Any, types: messages.MessageTypes, rec: AxisRecord) -> lis
                 _joint_state_template(ts, types, [axis], '', True).serialize(
                     {**stamp, 'position': rec.reference_position,
                      'velocity': rec.reference_velocity})),
-        _Stream(topics.valve_cmd(axis), topics.FLOAT64, command_qos(), t_ns,
-                _float64_template(ts, types).serialize({'data': rec.command})),
+        # The command answering sample k carries that sample's stamp (topics.VALVE_COMMAND).
+        _Stream(topics.valve_cmd(axis), topics.VALVE_COMMAND, command_qos(), t_ns,
+                _command_template(ts, types, [axis], '').serialize(
+                    {**stamp, 'effort': rec.command})),
     ]
     return out
 
@@ -591,6 +602,22 @@ class _Decoder:
         return _sorted(np.asarray([messages.read_stamp_ns(m) for m in msgs], dtype=np.int64),
                        {'value': np.asarray([float(m.wrench.force.z) for m in msgs])}, bag_ns)
 
+    def command(self, topic: str, axis: str, raws: list[bytes],
+                bag_ns: np.ndarray) -> _Series:
+        """Decode the valve commands (effort of joint ``axis``, else the first) at their stamps."""
+        def template_of(m: Any) -> _CdrTemplate | None:
+            if len(m.position) or len(m.velocity) or len(m.effort) != 1:
+                return None
+            return _command_template(self.ts, self.types, list(m.name), m.header.frame_id)
+        cols = self._fast(template_of, topic, topics.VALVE_COMMAND, raws)
+        if cols is not None:
+            stamps = cols['sec'].astype(np.int64) * _NS + cols['nanosec'].astype(np.int64)
+            return _sorted(stamps, {'value': cols['effort']}, bag_ns)
+        pairs = [messages.read_valve_command(m, axis)
+                 for m in self._slow(topic, topics.VALVE_COMMAND, raws)]
+        return _sorted(np.asarray([p[0] for p in pairs], dtype=np.int64),
+                       {'value': np.asarray([p[1] for p in pairs])}, bag_ns)
+
     def float64(self, topic: str, raws: list[bytes], bag_ns: np.ndarray) -> _Series:
         """Value, stamped with the bag (receive) timestamps: Float64 has no header."""
         cols = self._fast(lambda m: _float64_template(self.ts, self.types), topic,
@@ -654,10 +681,12 @@ def read_bag(path: str | Path, relative_time: bool | None = None) -> RunRecord:
     The axes are those with a /<axis>/position topic; one row per position message, at its
     header stamp. Every other signal is aligned to those times by zero-order hold (last value
     at or before each sample): before its first value a command reads 0 and a reference,
-    pressure or force NaN (missing); a missing topic reads the same. std_msgs/Float64 (the
-    command) has no header: its bag timestamps are used, moved to the header clock by the
-    median header-stamp minus bag-timestamp offset of the axis' position; a topic whose stamps
-    are all zero (unstamped) is timed by its bag timestamps too. The true state is unknown:
+    pressure or force NaN (missing); a missing topic reads the same. A valve command
+    (sensor_msgs/JointState) is placed at its stamp, the stamp of the sample it answers. The
+    std_msgs/Float64 command of older bags has no header: its bag timestamps are used, moved
+    to the header clock by the median header-stamp minus bag-timestamp offset of the axis'
+    position; a topic whose stamps are all zero (unstamped) is timed by its bag timestamps
+    too. The true state is unknown:
     ``state`` is NaN but for its position column (the measured position). ``fault`` is False
     (the bag holds faults only at 1 Hz in /diagnostics). ``config`` comes from
     /hydroservo/config when present, else ``{}``; the controller names too ('unknown').
@@ -690,12 +719,16 @@ def _read(reader: Any, path: Path, relative_time: bool | None) -> RunRecord:
         raise BagError(f'{path}: no /<axis>/position topic ({topics.JOINT_STATE}) in the bag; '
                        f'topics found: {listed}')
     wanted = topics.all_topics(tuple(axes))
+    legacy = {topics.valve_cmd(a): topics.FLOAT64 for a in axes}  # commands of older bags
     for topic, conns in by_topic.items():
         if topic in wanted:
-            bad = sorted({c.msgtype for c in conns if c.msgtype != wanted[topic]})
-            if bad:
-                raise BagError(f'{path}: topic {topic} has type {", ".join(bad)}, '
+            bad = sorted({c.msgtype for c in conns
+                          if c.msgtype not in (wanted[topic], legacy.get(topic))})
+            if bad or len({c.msgtype for c in conns}) > 1:
+                raise BagError(f'{path}: topic {topic} has type '
+                               f'{", ".join(bad or sorted({c.msgtype for c in conns}))}, '
                                f'expected {wanted[topic]}')
+    types_of = {t: cs[0].msgtype for t, cs in by_topic.items()}
     skip = {topics.DIAGNOSTICS}
     conns = [c for t, cs in by_topic.items() if t in wanted and t not in skip for c in cs]
     raws: dict[str, list[bytes]] = {}
@@ -719,6 +752,8 @@ def _read(reader: Any, path: Path, relative_time: bool | None) -> RunRecord:
             return decoder.fluid_pressure(topic, raws[topic], stamps)
         if kind == 'wrench':
             return decoder.wrench(topic, raws[topic], stamps)
+        if types_of[topic] == topics.VALVE_COMMAND:
+            return decoder.command(topic, axis, raws[topic], stamps)
         return decoder.float64(topic, raws[topic], stamps)
 
     bag_config = BagConfig(config={})
@@ -747,11 +782,13 @@ def _read(reader: Any, path: Path, relative_time: bool | None) -> RunRecord:
         t_ns = pos.stamps_ns
         n = t_ns.size
         ref = series(topics.reference(axis), 'joint', axis)
-        # valve_cmd (no header) is timed by the recorder's clock: move it to the header clock
-        # by the position's median stamp - receive offset (0 in simulated bags; also right
-        # when the nodes ran on simulated time but the recorder on wall-clock time).
-        cmd = series(topics.valve_cmd(axis), 'float64')
-        if cmd is not None:
+        # A stamped command is at the stamp of the sample it answers: row k holds the command
+        # computed from sample k. An older bag's Float64 command (no header) is timed by the
+        # recorder's clock: moved to the header clock by the position's median stamp -
+        # receive offset (0 in simulated bags; also right when the nodes ran on simulated
+        # time but the recorder on wall-clock time).
+        cmd = series(topics.valve_cmd(axis), 'command', axis)
+        if cmd is not None and types_of[topics.valve_cmd(axis)] == topics.FLOAT64:
             cmd.stamps_ns = cmd.stamps_ns + int(np.median(pos.stamps_ns - pos.bag_ns))
         measurement = np.column_stack([
             pos.values['position'],

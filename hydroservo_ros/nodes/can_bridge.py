@@ -68,6 +68,16 @@ Threads and timing
     with the wall clock. Valve commands are sent by the same timer, the latest value per
     axis once per period; one older than ``command_timeout`` (or none) is sent as neutral.
 
+Valve command age
+    /<axis>/valve_cmd is a sensor_msgs/JointState whose stamp echoes the stamp of the sensor
+    sample the controller answered, which this node gave that sample on its ROS clock. The
+    command's age therefore runs from that sample's receipt on the bus, carried back onto
+    the steady bridge clock (:meth:`BridgeCore.set_command` ``stamp``): commands queued
+    behind a stalled or killed controller arrive already old and are sent as neutral. A
+    command stamped 0 is aged from its receipt (warned once, ``commands_unstamped``); one
+    stamped more than ``command_timeout`` after its receipt is refused, i.e. neutral
+    (``commands_ahead``).
+
 Logging
     The core's reports (watchdog timeouts, invalid commands, bus failures, reconnects, state
     changes) go to the node's logger, hence to the console and /rosout: the core gets a
@@ -89,7 +99,8 @@ from hydroservo_ros.can.bridge import (BridgeCore, BridgeError, BridgeParams,
                                        resolve_config_file)
 from hydroservo_ros.can.codec import FrameCodec, load_database
 from hydroservo_ros.model.measurement import AXES, AxisMeasurement
-from hydroservo_ros.nodes.common import (COMMAND_QOS, config_text, DIAGNOSTICS_QOS,
+from hydroservo_ros.nodes.common import (COMMAND_QOS, CommandClock, config_text,
+                                         DIAGNOSTICS_QOS,
                                          fill_sensor_message, LATCHED_QOS, now_ns, NS_PER_S,
                                          ParameterGroups, ros_python_logger, run,
                                          sensor_outputs, SENSOR_QOS)
@@ -192,6 +203,7 @@ class CanBridgeNode(LifecycleNode):
             maxlen=QUEUE_LENGTH)
         self._counts = {'commands_forwarded': 0, 'commands_ignored_inactive': 0,
                         'samples_published': 0, 'samples_dropped': 0}
+        self._command_clock = CommandClock(self.get_logger(), 0.0)
         self._outputs: dict[str, list[tuple[Any, Any, str]]] = {a: [] for a in AXES}
         self._entities: list[tuple[Callable[[Any], Any], Any]] = []
         self._diag_pub: Any = None
@@ -229,6 +241,7 @@ class CanBridgeNode(LifecycleNode):
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Open the bus and create the publishers, subscriptions and timers."""
         params = self.params
+        self._command_clock.max_ahead_ns = int(params.command_timeout * NS_PER_S)
         core = BridgeCore(params, base_dir=self._base_dir, clock=self.bridge_time,
                           threaded_rx=self._threaded_rx, on_measurement=self._on_measurement,
                           logger=self._core_log)
@@ -342,13 +355,14 @@ class CanBridgeNode(LifecycleNode):
     # -- entities -------------------------------------------------------------------------------
     def _create_entities(self, params: BridgeParams) -> None:
         from diagnostic_msgs.msg import DiagnosticArray
-        from std_msgs.msg import Float64, String
+        from sensor_msgs.msg import JointState
+        from std_msgs.msg import String
 
         self._types = messages.MessageTypes.from_ros()
         for msg_type, topic, axis, kind, msg in sensor_outputs():
             self._add_output(msg_type, topic, axis, kind, msg)
         for axis in AXES:
-            sub = self.create_subscription(Float64, topics.valve_cmd(axis),
+            sub = self.create_subscription(JointState, topics.valve_cmd(axis),
                                            self._command_callback(axis), COMMAND_QOS)
             self._entities.append((self.destroy_subscription, sub))
         self._diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS,
@@ -386,7 +400,15 @@ class CanBridgeNode(LifecycleNode):
             if not self._active or core is None:
                 self._counts['commands_ignored_inactive'] += 1
                 return
-            core.set_command(axis, msg.data, self.bridge_time())
+            now = self.bridge_time()
+            received_ns = now_ns(self)
+            t_ns, value = self._command_clock.time_ns(axis, msg, received_ns)
+            if t_ns is None:
+                core.set_command(axis, 0.0, now)    # refused: neutral
+                return
+            # The stamp is on the node's ROS clock (that of the sensor samples' stamps):
+            # carried onto the bridge's steady clock by the same offset as the samples.
+            core.set_command(axis, value, now, now - (received_ns - t_ns) / NS_PER_S)
             self._counts['commands_forwarded'] += 1
         return callback
 
@@ -437,6 +459,7 @@ class CanBridgeNode(LifecycleNode):
         values = {k: _text(v) for k, v in diag['values'].items()}
         values['lifecycle_state'] = self._lifecycle
         values.update({k: str(v) for k, v in self._counts.items()})
+        values.update({k: str(v) for k, v in self._command_clock.counts.items()})
         message = diag['message']
         if not self._active:
             message = f'{self._lifecycle}: valve commands not forwarded; {message}'

@@ -432,6 +432,68 @@ def fill_sensor_message(msg: Any, kind: str, m: Any, stamp_ns: int) -> None:
         msg.fluid_pressure = m.pressure_pump
 
 
+# -- valve commands ----------------------------------------------------------------------------
+def command_message(axis: str) -> Any:
+    """Return a /<axis>/valve_cmd message (sensor_msgs/JointState, joint ``axis``, effort)."""
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Header
+    return JointState(header=Header(frame_id=''), name=[axis], position=[], velocity=[],
+                      effort=[0.0])
+
+
+def fill_command(msg: Any, value: float, stamp_ns: int) -> None:
+    """Write a valve command into a :func:`command_message` in place.
+
+    Args:
+        msg: The command message.
+        value: Valve PWM in [-1, 1].
+        stamp_ns: The header stamp of the position sample the command answers [ns].
+    """
+    set_stamp(msg.header.stamp, stamp_ns)
+    msg.effort[0] = value
+
+
+class CommandClock:
+    """Ages the valve commands a node receives on the clock that stamped its samples.
+
+    plant_sim and can_bridge publish the position samples; each command echoes the stamp of
+    the sample it answers (:data:`hydroservo_ros.topics.VALVE_COMMAND`), so its age is
+    measured from that stamp (:func:`hydroservo_ros.messages.command_time_ns`), not from when
+    its callback ran. A command stamped 0 counts from its receipt; one stamped more than
+    ``max_ahead`` s after its receipt is refused. Both are counted, and warned once per axis
+    (the counts are on /diagnostics).
+
+    Args:
+        logger: The node's logger.
+        max_ahead: The largest accepted lead of a stamp over its receipt [s].
+    """
+
+    def __init__(self, logger: Any, max_ahead: float) -> None:
+        self.logger = logger
+        self.max_ahead_ns = int(max_ahead * NS_PER_S)
+        self.counts = {'commands_unstamped': 0, 'commands_ahead': 0}
+        self._warned: set[tuple[str, str]] = set()
+
+    def time_ns(self, axis: str, msg: Any, received_ns: int) -> tuple[int | None, float]:
+        """Return (the time the command counts from [ns], or None if refused; its value)."""
+        stamp, value = messages.read_valve_command(msg, axis)
+        t, status = messages.command_time_ns(stamp, received_ns, self.max_ahead_ns)
+        if status:
+            key = 'commands_unstamped' if status == messages.UNSTAMPED else 'commands_ahead'
+            self.counts[key] += 1
+            if (axis, status) not in self._warned:
+                self._warned.add((axis, status))
+                self.logger.warning(
+                    f'{topics.valve_cmd(axis)}: unstamped command (stamp 0), aged from its '
+                    'receipt: a queued backlog cannot be told from a fresh command'
+                    if status == messages.UNSTAMPED else
+                    f'{topics.valve_cmd(axis)}: command stamped '
+                    f'{(stamp - received_ns) / NS_PER_S:.3f} s after its receipt refused: it '
+                    "answers no sample of this node's clock (counted on /diagnostics, "
+                    'warned once)')
+        return t, value
+
+
 # -- logging ---------------------------------------------------------------------------------
 class RosLogHandler(logging.Handler):
     """``logging`` handler that writes each record to a ROS logger (console and /rosout).

@@ -84,11 +84,12 @@ from hydroservo_ros import messages, topics
 from hydroservo_ros.control.base import KernelController
 from hydroservo_ros.control.timing import TimingLimits, TimingMonitor
 from hydroservo_ros.model.measurement import AxisMeasurement, Reference
-from hydroservo_ros.nodes.common import (BenchNode, COMMAND_QOS, ConfigPublisher,
-                                         DiagnosticsPublisher, now_ns, NS_PER_S,
-                                         ParameterGroups, REFERENCE_QOS, SENSOR_QOS)
+from hydroservo_ros.nodes.common import (BenchNode, command_message, COMMAND_QOS,
+                                         ConfigPublisher, DiagnosticsPublisher, fill_command,
+                                         now_ns, NS_PER_S, ParameterGroups, REFERENCE_QOS,
+                                         SENSOR_QOS)
 from hydroservo_ros.nodes.options import CONTROLLER_READ_ONLY, ControllerNodeOptions
-from std_msgs.msg import Float64
+from sensor_msgs.msg import JointState
 
 #: Indices of the measurement channels (the order of AxisMeasurement after its stamp).
 POSITION, PRESSURE_BOTTOM, PRESSURE_ROD, PRESSURE_PUMP, LOAD_FORCE = range(5)
@@ -159,10 +160,10 @@ class ControllerNode(BenchNode):
         self._counts = {'computed': 0, 'neutral': 0, 'resets': 0, 'faults': 0}
 
         axis = self.axis
-        self._cmd_msg = Float64(data=0.0)
-        self._cmd_pub = self.create_publisher(Float64, topics.valve_cmd(axis), COMMAND_QOS)
+        self._cmd_msg = command_message(axis)
+        self._cmd_pub = self.create_publisher(JointState, topics.valve_cmd(axis), COMMAND_QOS)
         from geometry_msgs.msg import WrenchStamped
-        from sensor_msgs.msg import FluidPressure, JointState
+        from sensor_msgs.msg import FluidPressure
         self.create_subscription(JointState, topics.position(axis), self._on_position,
                                  SENSOR_QOS)
         self.create_subscription(FluidPressure, topics.pressure_bottom(axis),
@@ -277,7 +278,7 @@ class ControllerNode(BenchNode):
             stamp = msg.header.stamp
             self._step(t, stamp.sec * NS_PER_S + stamp.nanosec)
         except Exception as exc:
-            self._publish(0.0)
+            self._publish(0.0, now_ns(self))
             self.get_logger().error(f'exception in the control step, neutral published: '
                                     f'{exc!r}')
             raise
@@ -316,16 +317,16 @@ class ControllerNode(BenchNode):
         bad = self._bad_input(t)
         if bad is not None:
             self._timing.reset()     # a pause of the inputs is the watchdog's, not a timing
-            self._neutral(t, *bad)
+            self._neutral(t, *bad, stamp_ns)
             return
         if self._timing_on and self._timing.sample(t):
-            self._neutral(t, f'timing: {self._timing.reason}', messages.ERROR)
+            self._neutral(t, f'timing: {self._timing.reason}', messages.ERROR, stamp_ns)
             return
         if self._blocked:
             if self._good_since is None:
                 self._good_since = t
             if not self._auto_reset or t - self._good_since < self._recovery_ns:
-                self._publish(0.0)
+                self._publish(0.0, stamp_ns)
                 self._counts['neutral'] += 1
                 return
             self.controller.reset()
@@ -362,16 +363,17 @@ class ControllerNode(BenchNode):
                                    Reference(self._ref_pos, self._ref_vel))
         if self.controller.fault or not math.isfinite(u):
             self._counts['faults'] += 1
-            self._neutral(t, 'controller fault (non-finite input or output)', messages.ERROR)
+            self._neutral(t, 'controller fault (non-finite input or output)', messages.ERROR,
+                          stamp_ns)
             return
         self._counts['computed'] += 1
-        self._publish(u)
+        self._publish(u, stamp_ns)
         if stamp_ns:
             sent = now_ns(self)
             self._timing.delay(sent, sent - stamp_ns)
 
-    def _neutral(self, t: int, reason: str, level: int) -> None:
-        self._publish(0.0)
+    def _neutral(self, t: int, reason: str, level: int, stamp_ns: int | None = None) -> None:
+        self._publish(0.0, t if stamp_ns is None else stamp_ns)
         self._counts['neutral'] += 1
         self._good_since = None
         # Each distinct reason once per neutral episode, whatever order the reasons come in
@@ -385,9 +387,10 @@ class ControllerNode(BenchNode):
         self._reason = reason
         self._level = level
 
-    def _publish(self, u: float) -> None:
+    def _publish(self, u: float, stamp_ns: int) -> None:
+        """Publish ``u`` stamped ``stamp_ns``: the stamp of the sample it answers, else now."""
         self._last_command = u
-        self._cmd_msg.data = float(u)
+        fill_command(self._cmd_msg, float(u), stamp_ns)
         self._cmd_pub.publish(self._cmd_msg)
 
     # -- diagnostics and shutdown ---------------------------------------------------------------
@@ -434,7 +437,7 @@ class ControllerNode(BenchNode):
         heartbeats, so the wait often lasts the whole timeout.
         """
         from rclpy.duration import Duration
-        self._publish(0.0)
+        self._publish(0.0, now_ns(self))
         acked = self._cmd_pub.wait_for_all_acked(Duration(seconds=SHUTDOWN_ACK_TIMEOUT))
         self.get_logger().info(
             f'shutdown: neutral published on {topics.valve_cmd(self.axis)}'

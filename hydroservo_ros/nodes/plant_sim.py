@@ -36,8 +36,13 @@ Timing
     the oldest missed sample was), per window and in total.
 
 Valve commands
-    /<axis>/valve_cmd (std_msgs/Float64, reliable) are held (zero-order hold) until the next
-    one; a command older than ``command_timeout`` or not finite means neutral (0.0).
+    /<axis>/valve_cmd (sensor_msgs/JointState, ``effort[0]``, reliable) are held (zero-order
+    hold) until the next one; a command older than ``command_timeout`` or not finite means
+    neutral (0.0). A command is as old as the sample it answers: its stamp echoes that
+    sample's stamp, which this node gave it on its own clock (:class:`~hydroservo_ros.nodes.\
+common.CommandClock`), so commands that queued up behind a stalled controller are stale when
+    they arrive. A command stamped 0 is aged from its receipt (warned once); one stamped more
+    than ``command_timeout`` after its receipt is refused (neutral, counted).
 """
 
 from __future__ import annotations
@@ -49,9 +54,10 @@ from hydroservo_ros import messages, topics
 from hydroservo_ros.model.measurement import AXES
 from hydroservo_ros.model.parameters import BenchParams
 from hydroservo_ros.model.plant import BenchPlant
-from hydroservo_ros.nodes.common import (BenchNode, COMMAND_QOS, ConfigPublisher,
-                                         DiagnosticsPublisher, fill_sensor_message, now_ns,
-                                         NS_PER_S, ParameterGroups, PLANT_SIM, run,
+from hydroservo_ros.nodes.common import (BenchNode, COMMAND_QOS, CommandClock,
+                                         ConfigPublisher, DiagnosticsPublisher,
+                                         fill_sensor_message, now_ns, NS_PER_S,
+                                         ParameterGroups, PLANT_SIM, run,
                                          sensor_outputs, SENSOR_QOS)
 from hydroservo_ros.nodes.options import PLANT_SIM_READ_ONLY, PlantSimOptions
 
@@ -109,13 +115,14 @@ class PlantSimNode(BenchNode):
         self._timeouts = dict.fromkeys(AXES, 0)
         self._invalid = dict.fromkeys(AXES, 0)
 
-        from std_msgs.msg import Float64
+        from sensor_msgs.msg import JointState
+        self._command_clock = CommandClock(self.get_logger(), options.command_timeout)
         self._out: list[tuple[Any, Any, str, Any]] = []   # (publisher, message, axis, kind)
         for msg_type, topic, axis, kind, msg in sensor_outputs():
             self._out.append((self.create_publisher(msg_type, topic, SENSOR_QOS), msg, axis,
                               kind))
         for axis in AXES:
-            self.create_subscription(Float64, topics.valve_cmd(axis),
+            self.create_subscription(JointState, topics.valve_cmd(axis),
                                      self._command_callback(axis), COMMAND_QOS)
         self._diagnostics = DiagnosticsPublisher(self)
         self._config = ConfigPublisher(self)
@@ -137,6 +144,7 @@ class PlantSimNode(BenchNode):
         options = new[0]
         self._options = options
         self._timeout_ns = int(options.command_timeout * NS_PER_S)
+        self._command_clock.max_ahead_ns = self._timeout_ns
         self._max_steps = max(1, int(options.max_catch_up / self._period))
         if options.diagnostics_period != old[0].diagnostics_period:
             self._make_diag_timer()
@@ -148,15 +156,18 @@ class PlantSimNode(BenchNode):
     # -- valve commands ------------------------------------------------------------------------
     def _command_callback(self, axis: str):
         def callback(msg: Any) -> None:
-            value = msg.data
-            if not math.isfinite(value):
+            received = now_ns(self)
+            t, value = self._command_clock.time_ns(axis, msg, received)
+            if t is None:
+                t, value = received, 0.0
+            elif not math.isfinite(value):
                 self._invalid[axis] += 1
                 self.warn_throttled(f'nonfinite {axis}',
                                     f'{topics.valve_cmd(axis)}: non-finite command {value!r} '
                                     'taken as neutral')
                 value = 0.0
             self._commands[axis] = value
-            self._command_ns[axis] = now_ns(self)
+            self._command_ns[axis] = t
         return callback
 
     def _held_commands(self, t_ns: int) -> dict[str, float]:
@@ -245,7 +256,8 @@ class PlantSimNode(BenchNode):
                 'worst_lag_s': f'{w.worst_lag_ns * 1e-9:.6f}',
                 'worst_lag_total_s': f'{total.worst_lag_ns * 1e-9:.6f}',
                 'skipped_time_total_s': f'{total.skipped_ns * 1e-9:.6f}',
-                'simulated_time_s': f'{sim_time:.3f}'})]
+                'simulated_time_s': f'{sim_time:.3f}',
+                **{k: str(v) for k, v in self._command_clock.counts.items()}})]
         for axis in AXES:
             age = (t - self._command_ns[axis]) * 1e-9
             fresh = age <= self._options.command_timeout
