@@ -29,6 +29,10 @@ Arguments (``ros2 launch hydroservo_ros sim.launch.py --show-args``):
 * ``record``: true to record the bench topics; ``recorder``: node (the rosbags recorder
   node, no rosbag2 needed) | ros2bag (``ros2 bag record -s mcap``); ``bag``: output
   directory (empty: a dated name in the working directory);
+* ``clock``: realtime | lockstep: plant_sim publishes /clock and advances one sample only
+  when the controller(s) answered it, every node runs with use_sim_time and
+  ``clock_mode: lockstep``; the recorded bag then equals the in-process ``experiment`` run of
+  the same files (docs/ros.md, "Lockstep over ROS");
 * ``config_dir``: directory of the parameter files (default: the installed
   share/hydroservo_ros/config); ``controller_params``: another controller parameter file.
 
@@ -64,7 +68,11 @@ ARGUMENTS = (
     ('config_dir', '', 'directory of the parameter files (empty: the installed config)'),
     ('controller_params', '', 'controller parameter file (empty: <config_dir>/'
                               '<controller>_controller.yaml)'),
+    ('clock', 'realtime', 'realtime | lockstep: plant_sim advances one sample when the '
+                          'controllers answered it and publishes /clock; every node runs '
+                          'with use_sim_time'),
 )
+CLOCKS = ('realtime', 'lockstep')
 
 
 def config_dir(value: str) -> str:
@@ -109,6 +117,13 @@ def node_parameters(path: str, node_name: str, overrides: dict) -> dict:
     return merge(read_ros_params(path, node_name), overrides)
 
 
+def clock_parameters(context, clock_mode: bool = True) -> dict:
+    """Return the parameters of ``clock:=lockstep`` (use_sim_time, clock_mode), or none."""
+    if choice(context, 'clock', CLOCKS) == 'realtime':
+        return {}
+    return {'use_sim_time': True, **({'clock_mode': 'lockstep'} if clock_mode else {})}
+
+
 def recording_actions(context, directory: str) -> list:
     """Return the recorder (node or ``ros2 bag record``) if ``record:=true``, else nothing."""
     if not flag(context, 'record'):
@@ -117,11 +132,14 @@ def recording_actions(context, directory: str) -> list:
     bag = LaunchConfiguration('bag').perform(context).strip()
     if how == 'node':
         overrides = {'output': bag} if bag else {}
+        overrides.update(clock_parameters(context, clock_mode=False))
         return [Node(package=PACKAGE, executable='recorder', name='recorder', output='screen',
                      parameters=[node_parameters(os.path.join(directory, 'recorder.yaml'),
                                                  'recorder', overrides)])]
     from hydroservo_ros import topics
     cmd = ['ros2', 'bag', 'record', '-s', 'mcap']
+    if clock_parameters(context):
+        cmd.append('--use-sim-time')
     if bag:
         cmd += ['-o', bag]
     return [ExecuteProcess(cmd=cmd + list(topics.all_topics(AXES)), output='screen',
@@ -143,11 +161,12 @@ def controller_actions(context, directory: str) -> list:
     actions = []
     for one in AXES if axis == 'both' else (axis,):
         suffix = f'_{one}' if axis == 'both' else ''
-        overrides = {'axis': one}
+        overrides = {'axis': one, **clock_parameters(context)}
         if controller == 'smc':
             overrides['variant'] = choice(context, 'variant', VARIANTS)
         reference = node_parameters(os.path.join(directory, 'reference.yaml'), 'reference',
-                                    {'axis': one, 'profile': {'kind': profile}})
+                                    {'axis': one, 'profile': {'kind': profile},
+                                     **clock_parameters(context)})
         actions += [
             Node(package=PACKAGE, executable='reference', name=f'reference{suffix}',
                  output='screen', parameters=[reference]),
@@ -159,10 +178,18 @@ def controller_actions(context, directory: str) -> list:
 
 
 def plant_actions(context, directory: str) -> list:
-    """Return the simulated bench: plant_sim with bench.yaml, then plant_sim.yaml."""
+    """Return the simulated bench: plant_sim with bench.yaml, then plant_sim.yaml.
+
+    With ``clock:=lockstep`` it waits for the commands of the axis (or both) the controllers
+    drive; these keys are in neither file, so the dict after them takes effect.
+    """
+    clock = clock_parameters(context)
+    if clock:
+        clock['lockstep_axes'] = choice(context, 'axis', AXES + ('both',))
     return [Node(package=PACKAGE, executable='plant_sim', name='plant_sim', output='screen',
                  parameters=[os.path.join(directory, 'bench.yaml'),
-                             os.path.join(directory, 'plant_sim.yaml')])]
+                             os.path.join(directory, 'plant_sim.yaml')]
+                 + ([clock] if clock else []))]
 
 
 def _setup(context, *args, **kwargs) -> list:

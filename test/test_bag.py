@@ -448,6 +448,18 @@ def test_read_stamped_commands_at_the_sample_they_answer(tmp_path):
     assert_allclose(a.command, 1e-3 * (k - k % 2))     # row k: the command answering k
 
 
+def test_a_sample_published_twice_is_one_row(tmp_path):
+    """plant_sim in lockstep publishes a sample again when its answer is late."""
+    with Writer(tmp_path / 'again', version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        conn = writer.add_connection('/compression/position', topics.JOINT_STATE, typestore=TS)
+        for k, stamp in enumerate((0, 1, 1, 2, 3, 3, 3)):
+            msg = TYPES.joint_state((0, stamp * 1_000_000), ['compression'], [0.1 + 0.01 * k])
+            writer.write(conn, k, TS.serialize_cdr(msg, topics.JOINT_STATE))
+    a = read_bag(tmp_path / 'again').axes['compression']
+    assert_allclose(a.t, [0.0, 1e-3, 2e-3, 3e-3])
+    assert_allclose(a.position, [0.10, 0.12, 0.13, 0.16])       # the last of each stamp
+
+
 def test_read_bag_refuses_two_types_on_the_command_topic(tmp_path):
     with Writer(tmp_path / 'mixed', version=9, storage_plugin=StoragePlugin.MCAP) as writer:
         pconn = writer.add_connection('/compression/position', topics.JOINT_STATE,

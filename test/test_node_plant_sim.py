@@ -242,6 +242,55 @@ def test_a_command_is_as_old_as_the_sample_it_answers(ros, processes):
     assert out.count('/traction/valve_cmd: unstamped command (stamp 0)') == 1, out
 
 
+def test_lockstep_advances_one_sample_per_answer_and_waits_bounded(ros):
+    """clock_mode lockstep: /clock, one sample per complete answer, resend, then neutral."""
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import JointState
+    positions = _positions(ros)
+    from hydroservo_ros.nodes.common import CLOCK_QOS
+    clock = ros.collect('/clock', Clock, CLOCK_QOS)
+    node = _node(ros, clock_mode='lockstep', lockstep_axes='compression',
+                 lockstep_timeout=0.3)
+    writer = ros.publisher(topics.valve_cmd('compression'), JointState)
+    assert ros.spin_until(lambda: writer.get_subscription_count() >= 1, timeout=30.0)
+    plant = BenchPlant(load_bench(BENCH))
+
+    def answer(stamp_ns, value):
+        count = len({_stamp(m) for m in positions})
+        writer.publish(valve_command('compression', value, stamp_ns))
+        assert ros.spin_until(lambda: len({_stamp(m) for m in positions}) > count, 10.0)
+        plant.step(1e-3, {'compression': value})
+        return _stamp(positions[-1])
+
+    # Unanswered, sample 0 is published again (every 0.3 s, as long as it takes).
+    assert ros.spin_until(lambda: len(positions) >= 3, timeout=10.0)
+    assert {_stamp(m) for m in positions} == {0}
+    assert {m.clock.sec * 1_000_000_000 + m.clock.nanosec for m in clock} == {0}
+    # Each answer stamped with the open sample advances exactly one period.
+    for k in range(20):
+        assert answer(k * 1_000_000, 0.5) == (k + 1) * 1_000_000
+    assert node.plant.state('compression') == pytest.approx(plant.state('compression'),
+                                                            rel=1e-12, abs=1e-15)
+    assert plant.state('compression')[1] > 1e-3        # the command moved the axis
+    assert ros.spin_until(lambda: clock[-1].clock.nanosec == 20_000_000, timeout=10.0)
+    # An answer to another sample is ignored; the traction axis is not waited for.
+    writer.publish(valve_command('compression', 0.5, 3_000_000))
+    ros.spin_for(0.1)
+    assert _stamp(positions[-1]) == 20_000_000
+    # No answer: published again after 0.3 s, neutral for that period after 0.6 s.
+    start = time.monotonic()
+    assert ros.spin_until(lambda: _stamp(positions[-1]) == 21_000_000, timeout=10.0)
+    waited = time.monotonic() - start
+    assert 0.5 <= waited < 3.0, waited
+    assert sum(_stamp(m) == 20_000_000 for m in positions) >= 2      # published again
+    counts = node._lockstep.gate.counts
+    assert counts.neutral == {'compression': 1} and counts.late == {'compression': 1}
+    assert ros.wait_for_log('lockstep: still no command from compression', name='plant_sim')
+    plant.step(1e-3, {})
+    assert node.plant.state('compression') == pytest.approx(plant.state('compression'),
+                                                            rel=1e-12, abs=1e-15)
+
+
 def test_stale_and_nan_commands_mean_neutral(ros, processes):
     positions = _positions(ros)
     diagnostics = collect_diagnostics(ros)

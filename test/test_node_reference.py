@@ -189,6 +189,30 @@ def test_profile_switch_at_run_time_restarts_it(ros, processes):
     assert 'profile now' in proc.output()
 
 
+def test_lockstep_publishes_one_reference_per_position_sample_with_its_stamp(ros):
+    """clock_mode lockstep: no timer; the profile at the sample's time since the first one."""
+    from hydroservo_ros.nodes.reference import ReferenceNode
+    from sensor_msgs.msg import JointState
+    references = _references(ros)
+    ros.start(ReferenceNode, YAML, clock_mode='lockstep')
+    writer = ros.publisher(topics.position(AXIS), JointState)
+    assert ros.spin_until(lambda: writer.get_subscription_count() >= 1, timeout=30.0)
+    ros.spin_for(0.3)
+    assert references == []                        # nothing without samples: no timer
+    first = 5 * NS
+    stamps = [first + k * 1_000_000 for k in range(0, 1500, 7)]
+    for stamp in stamps:
+        ros.publish(topics.position(AXIS), joint_state(AXIS, 0.2, None, stamp))
+        assert ros.spin_until(lambda: references and _stamp(references[-1]) == stamp, 10.0)
+    got, pos, vel = _samples(references)
+    assert list(got) == stamps                      # one each, stamped with its sample
+    tau = (np.array(stamps) - first) / NS
+    expected_pos, expected_vel = evaluate(_profile(), tau, STROKE)
+    assert np.ptp(expected_pos) > 0.01              # the sine started after its delay
+    np.testing.assert_allclose(pos, expected_pos, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(vel, expected_vel, rtol=0, atol=1e-15)
+
+
 def test_invalid_updates_are_refused_with_the_reason(ros):
     from hydroservo_ros.nodes.reference import ReferenceNode
     node = ros.start(ReferenceNode, YAML)

@@ -29,8 +29,8 @@ from hydroservo_ros.model.measurement import AxisMeasurement, Reference
 from hydroservo_ros.nodes.options import CONTROLLER_READ_ONLY, ControllerNodeOptions
 from hydroservo_ros.nodes.smc_controller import SmcControllerNode
 from node_checks import (check_defaults_match_yaml, check_endpoints, check_parameters,
-                         collect_diagnostics, CONFIG, ControllerRig, node_statuses, params_file,
-                         RIG_PARAMS, ros_args)
+                         collect_diagnostics, CONFIG, ControllerRig, joint_state, node_statuses,
+                         params_file, RIG_PARAMS, ros_args)
 import pytest
 
 YAML = CONFIG / 'smc_controller.yaml'
@@ -38,6 +38,7 @@ NAME = 'smc_controller'
 AXIS = 'compression'
 #: Long enough that a loaded test machine never makes the inputs stale by itself.
 CALM = {'stale_timeout': 2.0, **RIG_PARAMS}
+NS = 1_000_000_000
 
 
 def _running(rig):
@@ -121,6 +122,54 @@ def test_each_command_carries_the_stamp_of_the_sample_it_answers(ros, tmp_path):
     answered = [s for s in rig.command_stamps()[before:] if s in set(sent)]
     assert answered == sent                          # one per sample, in order, its stamp
     assert any(u != 0.0 for u in rig.commands()[-100:])   # the neutral ones and the computed
+
+
+def test_lockstep_computes_once_per_sample_when_all_its_inputs_are_in(ros, tmp_path):
+    """clock_mode lockstep: inputs matched by stamp, in any order (issue 10 item 3)."""
+    from geometry_msgs.msg import WrenchStamped
+    from sensor_msgs.msg import FluidPressure
+    node = ros.start(SmcControllerNode, params_file(tmp_path, YAML, NAME, **CALM),
+                     clock_mode='lockstep')
+    rig = ControllerRig(ros)           # matched publishers of every input, a command reader
+    p1, p2, pump = 4.8e6, 5.3e6, 1.01e7
+
+    def stamped(msg, stamp_ns):
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp_ns, NS)
+        return msg
+
+    def inputs(k, x):
+        s = (k + 1) * 1_000_000
+        return [
+            (topics.pressure_bottom(AXIS), stamped(FluidPressure(fluid_pressure=p1), s)),
+            (topics.reference(AXIS), joint_state(AXIS, 0.21, 0.0, s)),
+            (topics.load_cell(AXIS), stamped(WrenchStamped(), s)),
+            (topics.PUMP_PRESSURE, stamped(FluidPressure(fluid_pressure=pump), s)),
+            (topics.position(AXIS), joint_state(AXIS, x, None, s)),
+            (topics.pressure_rod(AXIS), stamped(FluidPressure(fluid_pressure=p2), s)),
+        ]
+    core = SmcController(node.controller.config, node.controller.control_period)
+    core.reset()
+    before = len(rig.commands())
+    got = []
+    for k in range(40):
+        x = 0.2 + 1e-5 * k
+        msgs = inputs(k, x)
+        order = [(k + j) % len(msgs) for j in range(len(msgs))]   # the position anywhere
+        for j in order[:-1]:
+            ros.publish(*msgs[j])
+        ros.spin_for(0.02)
+        assert len(rig.commands()) == before + k, f'sample {k} computed before it was whole'
+        ros.publish(*msgs[order[-1]])
+        assert ros.spin_until(lambda: len(rig.commands()) == before + k + 1, 10.0), k
+        got.append((rig.command_stamps()[-1], rig.commands()[-1]))
+        expected = core.update(k * 1e-3, AxisMeasurement(k * 1e-3, x, p1, p2, pump, 0.0),
+                               Reference(0.21, 0.0))
+        assert got[-1] == ((k + 1) * 1_000_000, pytest.approx(expected, rel=1e-12)), k
+    assert got[0][1] != 0.0       # from the first complete sample on, as the offline run
+    ros.publish(*inputs(39, 0.2)[4])            # the same sample again: not computed twice
+    ros.spin_for(0.1)
+    assert len(rig.commands()) == before + 40
+    assert node._timing_on is False
 
 
 def _count(ros, text):

@@ -528,6 +528,17 @@ def _sorted(stamps: np.ndarray, values: dict[str, np.ndarray], bag_ns: np.ndarra
                                    for k, v in values.items()}, bag_ns[order])
 
 
+def _one_per_stamp(src: _Series | None) -> _Series | None:
+    """Keep the last message of each stamp: a sample published again (lockstep) is one row."""
+    if src is None or src.stamps_ns.size < 2:
+        return src
+    last = np.append(src.stamps_ns[1:] != src.stamps_ns[:-1], True)
+    if last.all():
+        return src
+    return _Series(src.stamps_ns[last], {k: v[last] for k, v in src.values.items()},
+                   src.bag_ns[last])
+
+
 class _Decoder:
     """Decodes the raw messages of one topic into a :class:`_Series`."""
 
@@ -678,8 +689,9 @@ def _axis_order(names: list[str]) -> list[str]:
 def read_bag(path: str | Path, relative_time: bool | None = None) -> RunRecord:
     """Read a bench bag (mcap or sqlite3, written by :func:`write_bag` or ``ros2 bag record``).
 
-    The axes are those with a /<axis>/position topic; one row per position message, at its
-    header stamp. Every other signal is aligned to those times by zero-order hold (last value
+    The axes are those with a /<axis>/position topic; one row per position sample, at its
+    header stamp (a sample published twice, as plant_sim does in lockstep when an answer is
+    late, is one row). Every other signal is aligned to those times by zero-order hold (last value
     at or before each sample): before its first value a command reads 0 and a reference,
     pressure or force NaN (missing); a missing topic reads the same. A valve command
     (sensor_msgs/JointState) is placed at its stamp, the stamp of the sample it answers. The
@@ -765,7 +777,8 @@ def _read(reader: Any, path: Path, relative_time: bool | None) -> RunRecord:
         except (ValueError, yaml.YAMLError) as err:
             raise BagError(f'{path}: {topics.CONFIG} is not a YAML mapping: {err}') from err
 
-    positions = {axis: series(topics.position(axis), 'joint', axis) for axis in axes}
+    positions = {axis: _one_per_stamp(series(topics.position(axis), 'joint', axis))
+                 for axis in axes}
     axes = [a for a in axes if positions[a] is not None]
     if not axes:
         raise BagError(f'{path}: the /<axis>/position topics hold no messages')

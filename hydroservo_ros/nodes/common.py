@@ -106,6 +106,11 @@ REFERENCE_QOS = SENSOR_QOS
 COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                          reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.VOLATILE)
+#: /clock (plant_sim in lockstep): best effort, keep last 1, as rclcpp's ClockQoS and as
+#: rclpy's TimeSource subscribes.
+CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                       reliability=ReliabilityPolicy.BEST_EFFORT,
+                       durability=DurabilityPolicy.VOLATILE)
 #: /diagnostics: the usual diagnostic_msgs QoS (reliable, keep last 10).
 DIAGNOSTICS_QOS = COMMAND_QOS
 #: /hydroservo/config: reliable, transient local, keep last 1 (late joiners get it).

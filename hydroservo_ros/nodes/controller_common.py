@@ -41,6 +41,14 @@ Inputs and safety
     reason is logged once per neutral episode (until control resumes), whatever order the
     reasons come in, and in a later episode again at most once per ``REASON_LOG_PERIOD``.
 
+Lockstep (``clock_mode: lockstep``, with use_sim_time; launch argument ``clock:=lockstep``)
+    The law is computed once per sample, when the position, both chamber pressures, the pump
+    pressure, the load cell and the reference stamped with that sample's stamp have all
+    arrived, whatever order DDS delivers them in, and from the first complete sample on (the
+    in-process runner's sequence); the command carries that stamp, which tells plant_sim the
+    sample it answers (:mod:`hydroservo_ros.experiment.lockstep`). Staleness is judged on
+    simulated time; the timing monitor is off (simulated timing is regular by construction).
+
 Timing
     With ``timing_monitor`` true (the default) a :class:`~hydroservo_ros.control.timing.\
 TimingMonitor` watches the receive times of the position samples and the sensor-to-command
@@ -94,6 +102,8 @@ from sensor_msgs.msg import JointState
 #: Indices of the measurement channels (the order of AxisMeasurement after its stamp).
 POSITION, PRESSURE_BOTTOM, PRESSURE_ROD, PRESSURE_PUMP, LOAD_FORCE = range(5)
 CHANNEL_NAMES = ('position', 'pressure_bottom', 'pressure_rod', 'pressure_pump', 'load_force')
+#: Lockstep: the reference's slot among the stamps matched per sample (after the channels).
+REFERENCE_SLOT = 5
 
 #: Shortest time between two log lines of one neutral reason, over episodes [s].
 REASON_LOG_PERIOD = 1.0
@@ -141,19 +151,24 @@ class ControllerNode(BenchNode):
         self.make_controller(law, options.control_period).update(
             0.0, AxisMeasurement(0.0, 0.1, 2.0e6, 2.0e6, 1.0e7, 0.0), Reference(0.1, 0.0))
         self._required = self.required_channels(law)
+        self._lockstep = options.clock_mode == 'lockstep'
         self._cache_options(options)
 
         self._meas = [math.nan] * 5
+        self._stamps = [-1] * 6          # lockstep: header stamps of the 5 channels, reference
+        self._done_stamp = -1            # lockstep: the last sample computed
         self._meas_ns = [-(2 ** 62)] * 5
         self._ref_pos = math.nan
         self._ref_vel = math.nan
         self._ref_ns = -(2 ** 62)
-        self._blocked = True      # neutral until fresh data have arrived for recovery_time
+        # Neutral until fresh data have arrived for recovery_time; in lockstep from the first
+        # complete sample, as the in-process run (after a neutral period the wait holds).
+        self._blocked = not self._lockstep
         self._good_since: int | None = None
         self._sample_s: float | None = None   # time of the last sample the law saw [s]
         self._epoch_ns: int | None = None     # the law's time 0: the first sample
-        self._state = WAITING
-        self._reason = 'no data yet'
+        self._state = RUNNING if self._lockstep else WAITING
+        self._reason = '' if self._lockstep else 'no data yet'
         self._episode_reasons: set[str] = set()   # logged since control last resumed
         self._level = messages.WARN
         self._last_command = 0.0
@@ -209,7 +224,8 @@ class ControllerNode(BenchNode):
         old = getattr(self, '_timing', None)
         if old is None or old.limits != limits:
             self._timing = TimingMonitor(limits)
-        self._timing_on = options.timing_monitor
+        # In lockstep the samples' timing is simulated time: regular by construction.
+        self._timing_on = options.timing_monitor and not self._lockstep
 
     def _make_timers(self) -> None:
         options = self._options
@@ -258,32 +274,61 @@ class ControllerNode(BenchNode):
         def callback(msg: Any) -> None:
             self._meas[channel] = msg.fluid_pressure
             self._meas_ns[channel] = now_ns(self)
+            if self._lockstep:
+                self._lockstep_input(channel, msg)
         return callback
 
     def _on_load_cell(self, msg: Any) -> None:
         self._meas[LOAD_FORCE] = msg.wrench.force.z
         self._meas_ns[LOAD_FORCE] = now_ns(self)
+        if self._lockstep:
+            self._lockstep_input(LOAD_FORCE, msg)
 
     def _on_reference(self, msg: Any) -> None:
         self._ref_pos = joint_value(msg, self.axis)
         velocity = joint_value(msg, self.axis, 'velocity')
         self._ref_vel = 0.0 if math.isnan(velocity) and len(msg.velocity) == 0 else velocity
         self._ref_ns = now_ns(self)
+        if self._lockstep:
+            self._lockstep_input(REFERENCE_SLOT, msg)
 
     def _on_position(self, msg: Any) -> None:
-        t = now_ns(self)
         try:
+            t = now_ns(self)
             self._meas[POSITION] = joint_value(msg, self.axis)
             self._meas_ns[POSITION] = t
-            stamp = msg.header.stamp
-            self._step(t, stamp.sec * NS_PER_S + stamp.nanosec)
+            if self._lockstep:
+                self._matched(POSITION, msg)
+            else:
+                stamp = msg.header.stamp
+                self._step(t, stamp.sec * NS_PER_S + stamp.nanosec)
         except Exception as exc:
-            self._publish(0.0, now_ns(self))
-            self.get_logger().error(f'exception in the control step, neutral published: '
-                                    f'{exc!r}')
+            self._fail(exc)
             raise
 
+    def _matched(self, slot: int, msg: Any) -> None:
+        """Lockstep: compute once every input of one sample, matched by stamp, is in."""
+        stamp = msg.header.stamp
+        self._stamps[slot] = stamp.sec * NS_PER_S + stamp.nanosec
+        sample = self._stamps[POSITION]
+        if sample != self._done_stamp and all(s == sample for s in self._stamps):
+            self._done_stamp = sample
+            self._step(now_ns(self), sample)
+
+    def _lockstep_input(self, slot: int, msg: Any) -> None:
+        try:
+            self._matched(slot, msg)
+        except Exception as exc:
+            self._fail(exc)
+            raise
+
+    def _fail(self, exc: Exception) -> None:
+        self._publish(0.0, now_ns(self))
+        self.get_logger().error(f'exception in the control step, neutral published: {exc!r}')
+
     def _on_watchdog(self) -> None:
+        if self._lockstep and self._done_stamp < 0:
+            return   # lockstep before its first sample: the plant waits, nothing to guard
         t = now_ns(self)
         if t - self._meas_ns[POSITION] > self._stale_ns:
             self._timing.reset()     # the samples stopped: the next one starts a new window

@@ -33,6 +33,11 @@ from hydroservo_ros.params import param
 STORAGES = ('mcap', 'sqlite3')
 #: Executors a node can spin (:func:`hydroservo_ros.nodes.common.make_executor`).
 EXECUTORS = ('events', 'single')
+#: Clock modes of the simulated graph: real time, or lockstep with simulated time (/clock).
+CLOCK_MODES = ('realtime', 'lockstep')
+_CLOCK_MODE_TEXT = ('realtime: run on the clock; lockstep: plant_sim advances one sample when '
+                    'every controlled axis answered it and publishes /clock (run every node '
+                    'with use_sim_time; launch argument clock:=lockstep)')
 
 
 @dataclass(frozen=True)
@@ -93,6 +98,12 @@ class ControllerNodeOptions:
         0.5, 's', 'assumed (10 windows)',
         'the timing must stay inside the envelope this long before control resumes',
         low=0.0, high=60.0)
+    clock_mode: str = param(
+        'realtime', '-', 'issue 10 (lockstep over ROS)',
+        _CLOCK_MODE_TEXT + '. In lockstep the law is computed once per sample, when the '
+        'position, both pressures, the pump pressure, the load cell and the reference of that '
+        'stamp have all arrived, from the first complete sample on; the timing monitor is off',
+        choices=CLOCK_MODES)
 
 
 @dataclass(frozen=True)
@@ -109,6 +120,17 @@ class PlantSimOptions:
         low=1.0e-3, high=10.0)
     diagnostics_period: float = param(1.0, 's', 'diagnostic_msgs convention (1 Hz)',
                                       'period of the /diagnostics status', low=0.1, high=60.0)
+    clock_mode: str = param('realtime', '-', 'issue 10 (lockstep over ROS)', _CLOCK_MODE_TEXT,
+                            choices=CLOCK_MODES)
+    lockstep_axes: str = param(
+        'both', '-', 'lab setup',
+        'lockstep: the axes whose valve command each sample waits for (the others hold '
+        'neutral)', choices=AXES + ('both',))
+    lockstep_timeout: float = param(
+        1.0, 's', 'assumed (a slow machine answers within 0.1 s)',
+        'lockstep: wall time to wait for the commands of a sample; after it the sample is '
+        'published again, after twice it the missing axes are neutral for that sample and it '
+        'is reported', low=1.0e-3, high=60.0)
 
 
 @dataclass(frozen=True)
@@ -130,6 +152,11 @@ class ReferenceNodeParams:
         'running); false: at the node start')
     diagnostics_period: float = param(1.0, 's', 'diagnostic_msgs convention (1 Hz)',
                                       'period of the /diagnostics status', low=0.1, high=60.0)
+    clock_mode: str = param(
+        'realtime', '-', 'issue 10 (lockstep over ROS)',
+        _CLOCK_MODE_TEXT + '. In lockstep the reference is published once per position '
+        'sample, stamped with it, at the profile time since the first sample (no timer: '
+        'rate is unused)', choices=CLOCK_MODES)
     profile: ProfileParams = field(default_factory=ProfileParams)
 
 
@@ -153,8 +180,8 @@ class RecorderParams:
 SPIN_READ_ONLY = ('executor',)
 #: Read-only parameters of each node (dotted names, or prefixes ending with '.'): set them in
 #: the parameter file or with -p at start-up; ``ros2 param set`` refuses them.
-CONTROLLER_READ_ONLY = ('axis',)
+CONTROLLER_READ_ONLY = ('axis', 'clock_mode')
 PLANT_SIM_READ_ONLY = ('fluid.', 'supply.', 'compression.', 'traction.', 'pump_sensor.',
-                       'simulation.')
-REFERENCE_READ_ONLY = ('axis', 'bench_file')
+                       'simulation.', 'clock_mode', 'lockstep_axes')
+REFERENCE_READ_ONLY = ('axis', 'bench_file', 'clock_mode')
 RECORDER_READ_ONLY = ('output', 'storage', 'topics')

@@ -51,14 +51,15 @@ import math
 from typing import Any
 
 from hydroservo_ros import messages, topics
+from hydroservo_ros.experiment.lockstep import LockstepGate, NEUTRAL, RESEND
 from hydroservo_ros.model.measurement import AXES
 from hydroservo_ros.model.parameters import BenchParams
 from hydroservo_ros.model.plant import BenchPlant
-from hydroservo_ros.nodes.common import (BenchNode, COMMAND_QOS, CommandClock,
+from hydroservo_ros.nodes.common import (BenchNode, CLOCK_QOS, COMMAND_QOS, CommandClock,
                                          ConfigPublisher, DiagnosticsPublisher,
                                          fill_sensor_message, now_ns, NS_PER_S,
                                          ParameterGroups, PLANT_SIM, run,
-                                         sensor_outputs, SENSOR_QOS)
+                                         sensor_outputs, SENSOR_QOS, set_stamp)
 from hydroservo_ros.nodes.options import PLANT_SIM_READ_ONLY, PlantSimOptions
 
 NODE_NAME = PLANT_SIM
@@ -78,6 +79,120 @@ class _Window:
         self.late_ticks += int(late)
         self.worst_lag_ns = max(self.worst_lag_ns, lag_ns)
         self.skipped_ns += skipped_ns
+
+
+class LockstepDriver:
+    """plant_sim's lockstep mode: /clock, one sample per complete answer (see the module).
+
+    The rule is :class:`~hydroservo_ros.experiment.lockstep.LockstepGate`'s; this adapter
+    publishes, integrates and reports. Wall-clock waits run on a steady clock, not on the
+    simulated time the node may itself follow (use_sim_time).
+    """
+
+    def __init__(self, node: PlantSimNode, options: PlantSimOptions) -> None:
+        from rclpy.clock import Clock, ClockType
+        from rosgraph_msgs.msg import Clock as ClockMsg
+        self.node = node
+        self.axes = AXES if options.lockstep_axes == 'both' else (options.lockstep_axes,)
+        self.timeout_ns = int(options.lockstep_timeout * NS_PER_S)
+        self.gate = LockstepGate(self.axes, self.timeout_ns)
+        self.wall = Clock(clock_type=ClockType.STEADY_TIME)
+        self._clock_msg = ClockMsg()
+        self._clock_pub = node.create_publisher(ClockMsg, '/clock', CLOCK_QOS)
+        self._sample: dict[str, Any] = {}
+        self._window = (0, 0)          # (wall ns, steps) at the last diagnostics
+
+    def _wall_ns(self) -> int:
+        return self.wall.now().nanoseconds
+
+    def start(self) -> Any:
+        """Publish sample 0 and return the wall timer that watches the answers."""
+        self._window = (self._wall_ns(), 0)
+        self._open(self.node.plant.measure())
+        return self.node.create_timer(max(1.0e-3, self.timeout_ns / NS_PER_S / 10.0),
+                                      self._on_wall, clock=self.wall)
+
+    def _stamp_ns(self) -> int:
+        return self.node._steps * self.node._period_ns
+
+    def _open(self, measurement: dict[str, Any]) -> None:
+        self._sample = measurement
+        stamp = self._stamp_ns()
+        self._send(stamp)
+        self.gate.open_sample(stamp, self._wall_ns())
+
+    def _send(self, stamp_ns: int) -> None:
+        set_stamp(self._clock_msg.clock, stamp_ns)
+        self._clock_pub.publish(self._clock_msg)
+        self.node.publish_sample(self._sample, stamp_ns)
+
+    def command_callback(self, axis: str):
+        """Return the /<axis>/valve_cmd callback: an answer to the open sample, or not."""
+        def callback(msg: Any) -> None:
+            stamp, value = messages.read_valve_command(msg, axis)
+            if self.gate.answer(axis, stamp, value):
+                self._advance()
+        return callback
+
+    def _advance(self) -> None:
+        node = self.node
+        commands = self.gate.commands()
+        node._held.update(commands)
+        node.plant.step(node._period, commands)
+        node._steps += 1
+        self._open(node.plant.measure())
+
+    def _on_wall(self) -> None:
+        action = self.gate.on_wall(self._wall_ns())
+        if action == RESEND:
+            self._send(self.gate.sample_ns)
+            if self.gate.started:
+                self.node.warn_throttled(
+                    'lockstep resend', f'lockstep: no command from '
+                    f'{", ".join(self.gate.missing())} for sample '
+                    f'{self.gate.sample_ns / NS_PER_S:.3f} s within '
+                    f'{self.timeout_ns / NS_PER_S:g} s: sample published again')
+        elif action == NEUTRAL:
+            missing = self.gate.missing()
+            self.node.warn_throttled(
+                'lockstep neutral', f'lockstep: still no command from {", ".join(missing)} '
+                f'for sample {self.gate.sample_ns / NS_PER_S:.3f} s: neutral for that period')
+            self._advance()
+
+    def publish_diagnostics(self) -> None:
+        """Report the simulated time, the speed against the wall clock and what was counted."""
+        node, counts = self.node, self.gate.counts
+        wall, steps = self._wall_ns(), node._steps
+        elapsed = (wall - self._window[0]) / NS_PER_S
+        speed = (steps - self._window[1]) * node._period / elapsed if elapsed > 0 else 0.0
+        self._window = (wall, steps)
+        neutral = sum(counts.neutral.values())
+        level, message = messages.OK, 'lockstep'
+        if not self.gate.started:
+            level = messages.WARN
+            message = f'lockstep: waiting for the first commands of {", ".join(self.axes)}'
+        elif neutral:
+            level = messages.WARN
+            message = (f'lockstep: {neutral} periods neutral for want of a command (the run '
+                       'differs from offline)')
+        values = {'clock_mode': 'lockstep', 'simulated_time_s': f'{steps * node._period:.3f}',
+                  'real_time_factor': f'{speed:.3f}', 'samples_resent': str(counts.resent),
+                  'lockstep_axes': ','.join(self.axes)}
+        for axis in self.axes:
+            values[f'neutral_periods.{axis}'] = str(counts.neutral[axis])
+            values[f'late_commands.{axis}'] = str(counts.late[axis])
+            values[f'invalid_commands.{axis}'] = str(counts.invalid[axis])
+        statuses = [messages.DiagnosticStatusData(
+            level=level, name=f'{node.get_name()}: simulation', message=message,
+            hardware_id='plant_sim', values=values)]
+        for axis in AXES:
+            statuses.append(messages.DiagnosticStatusData(
+                level=messages.OK, name=f'{node.get_name()}: {axis}',
+                message='commanded' if axis in self.axes else 'not controlled: neutral',
+                hardware_id=axis, values={
+                    'command': f'{node._held[axis]:.6g}',
+                    'position_m': f'{node.plant.axes[axis].state[0]:.6f}'}))
+        node._diagnostics.publish(statuses)
 
 
 class PlantSimNode(BenchNode):
@@ -117,34 +232,50 @@ class PlantSimNode(BenchNode):
 
         from sensor_msgs.msg import JointState
         self._command_clock = CommandClock(self.get_logger(), options.command_timeout)
+        self._lockstep = (LockstepDriver(self, options)
+                          if options.clock_mode == 'lockstep' else None)
         self._out: list[tuple[Any, Any, str, Any]] = []   # (publisher, message, axis, kind)
         for msg_type, topic, axis, kind, msg in sensor_outputs():
             self._out.append((self.create_publisher(msg_type, topic, SENSOR_QOS), msg, axis,
                               kind))
         for axis in AXES:
-            self.create_subscription(JointState, topics.valve_cmd(axis),
-                                     self._command_callback(axis), COMMAND_QOS)
+            callback = (self._lockstep.command_callback(axis) if self._lockstep is not None
+                        else self._command_callback(axis))
+            self.create_subscription(JointState, topics.valve_cmd(axis), callback, COMMAND_QOS)
         self._diagnostics = DiagnosticsPublisher(self)
         self._config = ConfigPublisher(self)
         self._config.publish(self.param_groups.flat(),
                              sensor_rate=bench.simulation.sensor_rate)
-        self._timer = self.create_timer(self._period, self._on_tick)
+        if self._lockstep is None:
+            self._timer = self.create_timer(self._period, self._on_tick)
+        else:
+            self._timer = self._lockstep.start()
         self._make_diag_timer()
         self.get_logger().info(
             f'simulating {", ".join(AXES)} at {bench.simulation.sensor_rate:g} Hz '
-            f'(RK4 step <= {bench.simulation.max_step:g} s)')
+            f'(RK4 step <= {bench.simulation.max_step:g} s), '
+            + ('real time' if self._lockstep is None else
+               f'lockstep on /clock, waiting for the commands of '
+               f'{", ".join(self._lockstep.axes)}'))
 
     def _make_diag_timer(self) -> None:
         if self._diag_timer is not None:
             self.destroy_timer(self._diag_timer)
-        self._diag_timer = self.create_timer(self._options.diagnostics_period,
-                                             self._publish_diagnostics)
+        if self._lockstep is None:
+            self._diag_timer = self.create_timer(self._options.diagnostics_period,
+                                                 self._publish_diagnostics)
+        else:   # on the wall clock: a graph that stopped answering is still reported
+            self._diag_timer = self.create_timer(self._options.diagnostics_period,
+                                                 self._lockstep.publish_diagnostics,
+                                                 clock=self._lockstep.wall)
 
     def _on_change(self, old: list[Any], new: list[Any]) -> None:
         options = new[0]
         self._options = options
         self._timeout_ns = int(options.command_timeout * NS_PER_S)
         self._command_clock.max_ahead_ns = self._timeout_ns
+        if self._lockstep is not None:
+            self._lockstep.timeout_ns = int(options.lockstep_timeout * NS_PER_S)
         self._max_steps = max(1, int(options.max_catch_up / self._period))
         if options.diagnostics_period != old[0].diagnostics_period:
             self._make_diag_timer()
@@ -225,6 +356,10 @@ class PlantSimNode(BenchNode):
         self._window.add(late, lag_ns, skipped_ns)
         self._total.add(late, lag_ns, skipped_ns)
         self._publish(self.plant.measure(), self._t0_ns + self._steps * period_ns)
+
+    def publish_sample(self, measurement: dict[str, Any], stamp_ns: int) -> None:
+        """Publish every sensor topic of ``measurement``, stamped ``stamp_ns``."""
+        self._publish(measurement, stamp_ns)
 
     def _publish(self, measurement: dict[str, Any], stamp_ns: int) -> None:
         for pub, msg, axis, kind in self._out:

@@ -27,6 +27,12 @@ the whole profile, start delay included; until then the profile's value at time 
 published. A valid profile update takes effect at the next sample; with ``restart_on_change``
 the profile time restarts (its ``start_delay`` counts again from the update).
 
+Lockstep (``clock_mode: lockstep``, launch argument ``clock:=lockstep``)
+    No timer: one reference per /<axis>/position sample, stamped with that sample's stamp, at
+    the profile time since the first sample (``rate`` and ``start_with_position`` are unused),
+    so the controller can match the reference of each sample by its stamp, as the in-process
+    runner evaluates the profile at each sample instant.
+
 The excite profile (the identification experiment, docs/identification.md) has a position
 guard: once a measured position leaves its band (``profiles.guard_band``) the node publishes a
 NaN reference, so the controller latches a fault and holds the valve neutral, and reports ERROR
@@ -75,6 +81,9 @@ class ReferenceNode(BenchNode):
         self._clamped = 0
         self._last = (math.nan, math.nan)
         self._guard_tripped = False
+        self._lockstep = params.clock_mode == 'lockstep'
+        self._t0_stamp: int | None = None     # lockstep: stamp of the first position sample
+        self._tau = 0.0                         # profile time of the last reference [s]
 
         from sensor_msgs.msg import JointState
         from std_msgs.msg import Header
@@ -92,7 +101,7 @@ class ReferenceNode(BenchNode):
             f'{params.rate:g} Hz, clamped to [0, {self.stroke:g}] m')
 
     def _make_timers(self, new: ReferenceNodeParams, old: ReferenceNodeParams | None) -> None:
-        if old is None or new.rate != old.rate:
+        if (old is None or new.rate != old.rate) and not self._lockstep:
             if self._timer is not None:
                 self.destroy_timer(self._timer)
             self._timer = self.create_timer(1.0 / new.rate, self._on_timer)
@@ -115,6 +124,7 @@ class ReferenceNode(BenchNode):
             self._guard_tripped = False  # a new profile is the operator's restart
             if params.restart_on_change:
                 self._t0_ns = None
+                self._t0_stamp = None
             self.get_logger().info(f'profile now {params.profile}')
         self._config.publish(flatten(params), stroke=self.stroke)
 
@@ -130,15 +140,23 @@ class ReferenceNode(BenchNode):
             self._plant_seen = True
             self.get_logger().info(f'first {topics.position(self.axis)} message: profile '
                                    'time starts')
+        if self._lockstep:
+            stamp = msg.header.stamp.sec * NS_PER_S + msg.header.stamp.nanosec
+            if self._t0_stamp is None:
+                self._t0_stamp = stamp
+            self._publish_at(stamp, (stamp - self._t0_stamp) / NS_PER_S)
 
     def _on_timer(self) -> None:
         t = now_ns(self)
         waiting = self._params.start_with_position and not self._plant_seen
         if self._t0_ns is None and not waiting:
             self._t0_ns = t
-        profile = self._params.profile
-        tau = 0.0 if self._t0_ns is None else (t - self._t0_ns) / NS_PER_S
-        pos, vel = evaluate(profile, tau, self.stroke)
+        self._publish_at(t, 0.0 if self._t0_ns is None else (t - self._t0_ns) / NS_PER_S)
+
+    def _publish_at(self, t: int, tau: float) -> None:
+        """Publish the profile at its time ``tau`` [s], stamped ``t`` [ns]."""
+        self._tau = tau
+        pos, vel = evaluate(self._params.profile, tau, self.stroke)
         pos, vel = float(pos), float(vel)
         if self._guard_tripped:
             pos = vel = math.nan
@@ -153,8 +171,9 @@ class ReferenceNode(BenchNode):
 
     def _publish_diagnostics(self) -> None:
         p = self._params
-        t = now_ns(self)
-        elapsed = (t - self._t0_ns) / NS_PER_S if self._t0_ns is not None else 0.0
+        # Real time: the profile time now; lockstep: that of the last sample's reference.
+        elapsed = ((now_ns(self) - self._t0_ns) / NS_PER_S if self._t0_ns is not None
+                   else self._tau)
         level = messages.WARN if self._clamped else messages.OK
         text = 'clamped to the stroke' if self._clamped else 'OK'
         if self._guard_tripped:
