@@ -8,6 +8,9 @@ linear_controller:
     # `-p executor:=single` works with this file (a node's own section beats -p): events
     # spins rclpy's EventsExecutor (about 1/4 of the CPU at 1 kHz), single the
     # SingleThreadedExecutor.
+    # clock_mode (realtime | lockstep, read-only, default realtime) is not set here either:
+    # `-p clock_mode:=lockstep -p use_sim_time:=true` (or sim.launch.py clock:=lockstep)
+    # runs the node in the lockstep graph of docs/ros.md.
     # Gains of eq (36). T = 0.002 s is read as the integral time of kv (1 + 1/(Ti s)).
     kp: 1.0                        # 1/s, outer P: velocity reference per metre of error
     kv: 0.108                      # s/m, inner PI proportional gain (command per m/s)

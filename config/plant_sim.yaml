@@ -12,6 +12,11 @@ plant_sim:
     # `-p executor:=single` works with this file (a node's own section beats -p): events
     # spins rclpy's EventsExecutor (about 1/4 of the CPU at 1 kHz), single the
     # SingleThreadedExecutor.
+    # clock_mode (realtime | lockstep, read-only, default realtime) is not set here either:
+    # `-p clock_mode:=lockstep -p use_sim_time:=true` (or sim.launch.py clock:=lockstep)
+    # runs the node in the lockstep graph of docs/ros.md.
+    # In lockstep plant_sim also takes lockstep_axes (compression | traction | both, default
+    # both, read-only) and lockstep_timeout (default 1.0 s of wall time, allowed [0.001, 60]).
     # a valve command received longer ago than this is replaced by neutral (0.0);
     # allowed [0.001, 10] s
     command_timeout: 0.1

@@ -9,6 +9,9 @@ reference:
     # `-p executor:=single` works with this file (a node's own section beats -p): events
     # spins rclpy's EventsExecutor (about 1/4 of the CPU at 1 kHz), single the
     # SingleThreadedExecutor.
+    # clock_mode (realtime | lockstep, read-only, default realtime) is not set here either:
+    # `-p clock_mode:=lockstep -p use_sim_time:=true` (or sim.launch.py clock:=lockstep)
+    # runs the node in the lockstep graph of docs/ros.md.
     # axis (compression | traction, read-only, default compression) is deliberately not set
     # here: a node's own section in a parameter file beats -p on the command line, so
     # leaving it out is what makes `-p axis:=traction` work with this file.

@@ -9,6 +9,9 @@ smc_controller:
     # `-p executor:=single` works with this file (a node's own section beats -p): events
     # spins rclpy's EventsExecutor (about 1/4 of the CPU at 1 kHz), single the
     # SingleThreadedExecutor.
+    # clock_mode (realtime | lockstep, read-only, default realtime) is not set here either:
+    # `-p clock_mode:=lockstep -p use_sim_time:=true` (or sim.launch.py clock:=lockstep)
+    # runs the node in the lockstep graph of docs/ros.md.
     variant: sigmoid               # classic: eq (37); feedforward: eq (39); sigmoid: eq (29)+(34);
                                    # super_twisting: second-order SMC (section 6, ref. [22])
     h_ratio: approx                # approx: H0/H1 = A1/Phi1 (eq 40); exact: eq (21)

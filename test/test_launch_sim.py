@@ -156,3 +156,44 @@ def test_sim_launch_drives_both_axes(ros_package, ros2_cli, processes, tmp_path)
         x, u = np.asarray(rec.position), np.asarray(rec.command)
         assert abs(x[-1] - target) < 2e-3, (axis, x[0], x[-1], target)
         assert np.count_nonzero(u) > 0.3 * u.size, f'{axis}: the controller hardly commanded'
+
+
+def test_sim_launch_clock_lockstep_equals_the_in_process_run(ros_package, ros2_cli, processes,
+                                                             tmp_path):
+    """``clock:=lockstep``: the recorded bag equals the in-process run, sample by sample."""
+    from hydroservo_ros.control.registry import make_controller
+    from hydroservo_ros.experiment.bag import read_bag
+    from hydroservo_ros.experiment.profiles import ProfileParams
+    from hydroservo_ros.experiment.runner import run_axis
+    from hydroservo_ros.model.parameters import load_bench
+    from hydroservo_ros.params import from_mapping, read_ros_params
+    from node_checks import CONFIG
+    import numpy as np
+    bag = tmp_path / 'bag'
+    run = LaunchRun(processes, 'sim.launch.py', {
+        'controller': 'linear', 'axis': 'compression', 'profile': 'sine', 'clock': 'lockstep',
+        'record': 'true', 'recorder': 'node', 'bag': str(bag), 'config_dir': str(CONFIG)})
+    run.wait_for('lockstep on /clock, waiting for the commands of compression', timeout=240.0)
+    run.wait_for('[linear_controller]: linear controller on axis compression', timeout=240.0)
+    time.sleep(10.0)
+    code = run.stop()
+    output = run.output()
+    assert code == 0, f'ros2 launch exited with {code}\n{output[-4000:]}'
+    check_clean_exits(output, {'recorder', 'plant_sim', 'reference', 'linear_controller'})
+    rec = read_bag(bag).axes['compression']
+    period = 1e-3
+    k = np.rint(np.asarray(rec.t) / period).astype(int)
+    assert k[-1] * period >= 2.0, f'only {k[-1] * period:.2f} s simulated in 10 s'
+    # Contiguous from the first recorded sample (the recorder may start after the plant).
+    assert (np.diff(k) == 1).all(), np.flatnonzero(np.diff(k) != 1)[:5]
+    bench = load_bench(CONFIG / 'bench.yaml')
+    profile = from_mapping(ProfileParams,
+                           read_ros_params(CONFIG / 'reference.yaml', 'reference')['profile'])
+    law = make_controller('linear', bench, 'compression', CONFIG / 'linear_controller.yaml',
+                          period)
+    offline = run_axis(bench, 'compression', law, profile, (k[-1] + 1) * period, period)
+    # The last rows: the nodes stopped (a final neutral, samples nobody answered in time).
+    inside = slice(0, k.size - 50)
+    dx = np.abs(rec.measurement[inside, 0] - offline.measurement[k[inside], 0])
+    du = np.abs(rec.command[inside] - offline.command[k[inside]])
+    assert dx.max() < 1e-9 and du.max() < 1e-9, (dx.max(), du.max())

@@ -203,10 +203,14 @@ def test_lockstep_publishes_one_reference_per_position_sample_with_its_stamp(ros
     stamps = [first + k * 1_000_000 for k in range(0, 1500, 7)]
     for stamp in stamps:
         ros.publish(topics.position(AXIS), joint_state(AXIS, 0.2, None, stamp))
-        assert ros.spin_until(lambda: references and _stamp(references[-1]) == stamp, 10.0)
+        assert ros.spin_until(lambda: references and _stamp(references[-1]) >= stamp, 10.0)
+    ros.spin_for(0.1)
     got, pos, vel = _samples(references)
-    assert list(got) == stamps                      # one each, stamped with its sample
-    tau = (np.array(stamps) - first) / NS
+    # One each, stamped with its sample; from the second sample on, the next sample's
+    # reference is sent ahead (its stamp: the last one plus the last interval).
+    assert list(got) == stamps + [stamps[-1] + 7_000_000]
+    assert [_stamp(m) for m in references[:3]] == [stamps[0], stamps[1], stamps[2]]
+    tau = (np.array(list(got)) - first) / NS
     expected_pos, expected_vel = evaluate(_profile(), tau, STROKE)
     assert np.ptp(expected_pos) > 0.01              # the sine started after its delay
     np.testing.assert_allclose(pos, expected_pos, rtol=0, atol=1e-15)

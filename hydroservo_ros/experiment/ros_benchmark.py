@@ -74,6 +74,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--executors', default='events,single',
                         help='--ros: executors to run, comma separated, from events and '
                              'single (default: %(default)s)')
+    parser.add_argument('--clocks', default='realtime,lockstep',
+                        help='--ros: clock modes to run, comma separated: realtime (once per '
+                             'executor) and lockstep (/clock, events executor) '
+                             '(default: %(default)s)')
     parser.add_argument('--node-controller', choices=('smc', 'linear'), default='smc',
                         help='--ros: controller node, with its shipped parameter file '
                              '(default: %(default)s)')
@@ -137,8 +141,13 @@ def _wait_for(proc: _Process, text: str, timeout: float) -> None:
 
 
 def run_graph(config: Path, controller: str, executor: str, duration: float,
-              work: Path) -> dict[str, Any]:
-    """Run the graph once; return the bag path, CPU per node and the exit codes."""
+              work: Path, lockstep: bool = False) -> dict[str, Any]:
+    """Run the graph once; return the bag path, CPU per node and the exit codes.
+
+    With ``lockstep`` every node runs with use_sim_time and ``clock_mode: lockstep``; the run
+    lasts until plant_sim logs the end of ``duration`` s of simulated time (its
+    ``lockstep_end_time``), and its log line gives the speed.
+    """
     env = _env()
     work.mkdir(parents=True, exist_ok=True)
     bag = work / 'bag'
@@ -151,6 +160,13 @@ def run_graph(config: Path, controller: str, executor: str, duration: float,
         for f in files[name]:
             args += ['--params-file', str(config / f)]
         args += ['-p', f'executor:={executor}', *extra]
+        if lockstep:
+            args += ['-p', 'use_sim_time:=true']
+            if name != 'recorder':
+                args += ['-p', 'clock_mode:=lockstep']
+            if name == 'plant_sim':
+                args += ['-p', 'lockstep_axes:=compression', '-p',
+                         f'lockstep_end_time:={float(duration + 1.0)!r}']
         return _Process(name, args, work / f'{name}.log', env)
 
     procs: dict[str, _Process] = {}
@@ -166,7 +182,10 @@ def run_graph(config: Path, controller: str, executor: str, duration: float,
         _wait_for(procs['reference'], 'profile time starts', 120.0)
         cpu0 = {name: p.cpu_s() for name, p in procs.items()}
         t0 = time.monotonic()
-        time.sleep(duration + 1.0)
+        if lockstep:
+            _wait_for(procs['plant_sim'], 'lockstep: end of run', 60.0 + 60.0 * duration)
+        else:
+            time.sleep(duration + 1.0)
         wall = time.monotonic() - t0
         cpu = {name: 100.0 * (p.cpu_s() - cpu0[name]) / wall for name, p in procs.items()}
     finally:
@@ -175,7 +194,7 @@ def run_graph(config: Path, controller: str, executor: str, duration: float,
             if name in procs:
                 codes[name] = procs[name].stop()
     return {'bag': bag, 'cpu_percent': cpu, 'exit_codes': codes,
-            'controller_log': procs[node].output()}
+            'controller_log': procs[node].output(), 'plant_log': procs['plant_sim'].output()}
 
 
 def _quantiles_ms(values: np.ndarray) -> dict[str, float]:
@@ -295,6 +314,38 @@ def tracking(bag: Path, config: Path, controller: str, axis: str, period: float,
             'lockstep_max_abs_error_mm': offline * 1e3, 'ratio_to_lockstep': graph / offline}
 
 
+def lockstep_figures(bag: Path, config: Path, controller: str, axis: str, period: float,
+                     plant_log: str) -> dict[str, Any]:
+    """Speed of a lockstep run (plant_sim's end-of-run line) and its bag against offline."""
+    import re
+    from hydroservo_ros.control.registry import make_controller
+    from hydroservo_ros.experiment.bag import read_bag
+    from hydroservo_ros.experiment.profiles import ProfileParams
+    from hydroservo_ros.experiment.runner import run_axis
+    from hydroservo_ros.model.parameters import load_bench
+    from hydroservo_ros.params import from_mapping, read_ros_params
+    end = re.search(r'end of run at ([\d.]+) s simulated, ([\d.]+) s of wall time', plant_log)
+    rec = read_bag(bag).axes[axis]
+    k = np.rint(np.asarray(rec.t) / period).astype(int)
+    bench = load_bench(config / 'bench.yaml')
+    profile = from_mapping(ProfileParams, read_ros_params(config / 'reference.yaml',
+                                                          'reference').get('profile', {}))
+    law = make_controller(rec.controller, bench, axis,
+                          config / f'{controller}_controller.yaml', period)
+    offline = run_axis(bench, axis, law, profile, (int(k.max()) + 1) * period, period)
+    # The rows of the samples the graph simulated (after its end, nobody advanced it).
+    rows = k <= (int(round(float(end.group(1)) / period)) if end else int(k.max()))
+    dx = np.abs(rec.measurement[rows, 0] - offline.measurement[k[rows], 0])
+    # The last sample's command: the controllers' final neutral carries its stamp too.
+    answered = rows & (k < int(k[rows].max()))
+    du = np.abs(rec.command[answered] - offline.command[k[answered]])
+    return {'simulated_s': float(end.group(1)) if end else None,
+            'wall_s': float(end.group(2)) if end else None,
+            'real_time_factor': float(end.group(1)) / float(end.group(2)) if end else None,
+            'samples_recorded': int(rows.sum()), 'samples_simulated': int(k[rows].max()) + 1,
+            'max_abs_dx_m': float(dx.max()), 'max_abs_du': float(du.max())}
+
+
 def ros_benchmark(args: argparse.Namespace) -> dict[str, Any]:
     """Run the graph with each executor; return the figures (module docstring)."""
     from hydroservo_ros.model.parameters import default_config_path, load_bench
@@ -303,14 +354,32 @@ def ros_benchmark(args: argparse.Namespace) -> dict[str, Any]:
     axis = 'compression'
     load_before = os.getloadavg()[0]
     runs = []
+    clocks = [c.strip() for c in args.clocks.split(',') if c.strip()]
+    bad = sorted(set(clocks) - {'realtime', 'lockstep'})
+    if bad:
+        raise RuntimeError(f'--clocks: unknown {", ".join(bad)} (allowed: realtime, lockstep)')
+    cases = [(e.strip(), False) for e in args.executors.split(',')
+             if e.strip() and 'realtime' in clocks]
+    if 'lockstep' in clocks:
+        cases.append(('events', True))
     with tempfile.TemporaryDirectory(prefix='hydroservo_bench_ros_') as tmp:
-        for executor in [e.strip() for e in args.executors.split(',') if e.strip()]:
-            work = (args.keep or Path(tmp)) / executor
+        for executor, lockstep in cases:
+            work = (args.keep or Path(tmp)) / (f'lockstep_{executor}' if lockstep else executor)
             if (work / 'bag').exists():
                 raise RuntimeError(f'{work / "bag"} exists: choose another --keep directory')
-            run = run_graph(config, args.node_controller, executor, args.duration, work)
+            run = run_graph(config, args.node_controller, executor, args.duration, work,
+                            lockstep)
+            if lockstep:
+                runs.append({'clock': 'lockstep', 'executor': executor,
+                             'cpu_percent': run['cpu_percent'],
+                             'cpu_percent_total': sum(run['cpu_percent'].values()),
+                             'exit_codes': run['exit_codes'],
+                             **lockstep_figures(run['bag'], config, args.node_controller, axis,
+                                                period, run['plant_log'])})
+                continue
             log = run['controller_log']
-            result = {'executor': executor, 'cpu_percent': run['cpu_percent'],
+            result = {'clock': 'realtime', 'executor': executor,
+                      'cpu_percent': run['cpu_percent'],
                       'cpu_percent_total': sum(run['cpu_percent'].values()),
                       'exit_codes': run['exit_codes'],
                       **analyze(run['bag'], axis, period, args.duration,

@@ -102,8 +102,8 @@ from sensor_msgs.msg import JointState
 #: Indices of the measurement channels (the order of AxisMeasurement after its stamp).
 POSITION, PRESSURE_BOTTOM, PRESSURE_ROD, PRESSURE_PUMP, LOAD_FORCE = range(5)
 CHANNEL_NAMES = ('position', 'pressure_bottom', 'pressure_rod', 'pressure_pump', 'load_force')
-#: Lockstep: the reference's slot among the stamps matched per sample (after the channels).
-REFERENCE_SLOT = 5
+#: Lockstep: references kept by stamp (the reference node sends one sample ahead).
+LOCKSTEP_REFERENCES = 8
 
 #: Shortest time between two log lines of one neutral reason, over episodes [s].
 REASON_LOG_PERIOD = 1.0
@@ -155,7 +155,8 @@ class ControllerNode(BenchNode):
         self._cache_options(options)
 
         self._meas = [math.nan] * 5
-        self._stamps = [-1] * 6          # lockstep: header stamps of the 5 channels, reference
+        self._stamps = [-1] * 5          # lockstep: header stamps of the 5 channels
+        self._refs: dict[int, tuple[float, float]] = {}   # lockstep: references by stamp
         self._done_stamp = -1            # lockstep: the last sample computed
         self._meas_ns = [-(2 ** 62)] * 5
         self._ref_pos = math.nan
@@ -285,12 +286,19 @@ class ControllerNode(BenchNode):
             self._lockstep_input(LOAD_FORCE, msg)
 
     def _on_reference(self, msg: Any) -> None:
-        self._ref_pos = joint_value(msg, self.axis)
+        position = joint_value(msg, self.axis)
         velocity = joint_value(msg, self.axis, 'velocity')
-        self._ref_vel = 0.0 if math.isnan(velocity) and len(msg.velocity) == 0 else velocity
+        velocity = 0.0 if math.isnan(velocity) and len(msg.velocity) == 0 else velocity
         self._ref_ns = now_ns(self)
-        if self._lockstep:
-            self._lockstep_input(REFERENCE_SLOT, msg)
+        if not self._lockstep:
+            self._ref_pos, self._ref_vel = position, velocity
+            return
+        # Lockstep: the reference node sends the next sample's reference ahead of it.
+        refs = self._refs
+        refs[msg.header.stamp.sec * NS_PER_S + msg.header.stamp.nanosec] = (position, velocity)
+        while len(refs) > LOCKSTEP_REFERENCES:
+            del refs[next(iter(refs))]
+        self._lockstep_input(None, msg)
 
     def _on_position(self, msg: Any) -> None:
         try:
@@ -306,16 +314,22 @@ class ControllerNode(BenchNode):
             self._fail(exc)
             raise
 
-    def _matched(self, slot: int, msg: Any) -> None:
+    def _matched(self, slot: int | None, msg: Any) -> None:
         """Lockstep: compute once every input of one sample, matched by stamp, is in."""
-        stamp = msg.header.stamp
-        self._stamps[slot] = stamp.sec * NS_PER_S + stamp.nanosec
+        if slot is not None:
+            stamp = msg.header.stamp
+            self._stamps[slot] = stamp.sec * NS_PER_S + stamp.nanosec
         sample = self._stamps[POSITION]
-        if sample != self._done_stamp and all(s == sample for s in self._stamps):
-            self._done_stamp = sample
-            self._step(now_ns(self), sample)
+        if sample == self._done_stamp or any(s != sample for s in self._stamps):
+            return
+        reference = self._refs.get(sample)
+        if reference is None:
+            return
+        self._ref_pos, self._ref_vel = reference
+        self._done_stamp = sample
+        self._step(now_ns(self), sample)
 
-    def _lockstep_input(self, slot: int, msg: Any) -> None:
+    def _lockstep_input(self, slot: int | None, msg: Any) -> None:
         try:
             self._matched(slot, msg)
         except Exception as exc:

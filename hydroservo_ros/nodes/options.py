@@ -131,6 +131,10 @@ class PlantSimOptions:
         'lockstep: wall time to wait for the commands of a sample; after it the sample is '
         'published again, after twice it the missing axes are neutral for that sample and it '
         'is reported', low=1.0e-3, high=60.0)
+    lockstep_end_time: float = param(
+        0.0, 's', 'lab setup',
+        'lockstep: simulated time of the last sample; the plant then stops advancing and '
+        "logs the run's speed; 0: no end", low=0.0, high=1.0e6)
 
 
 @dataclass(frozen=True)
@@ -182,6 +186,6 @@ SPIN_READ_ONLY = ('executor',)
 #: the parameter file or with -p at start-up; ``ros2 param set`` refuses them.
 CONTROLLER_READ_ONLY = ('axis', 'clock_mode')
 PLANT_SIM_READ_ONLY = ('fluid.', 'supply.', 'compression.', 'traction.', 'pump_sensor.',
-                       'simulation.', 'clock_mode', 'lockstep_axes')
+                       'simulation.', 'clock_mode', 'lockstep_axes', 'lockstep_end_time')
 REFERENCE_READ_ONLY = ('axis', 'bench_file', 'clock_mode')
 RECORDER_READ_ONLY = ('output', 'storage', 'topics')

@@ -35,6 +35,19 @@ Timing
     late ticks (ticks that had to integrate more than one period) and the worst lag (how late
     the oldest missed sample was), per window and in total.
 
+Lockstep (``clock_mode: lockstep``; launch argument ``clock:=lockstep``)
+    No sensor-rate timer: the node publishes sample k (every sensor topic, stamped with its
+    simulated instant k T from 0) and /clock (rosgraph_msgs/Clock at k T), and integrates the
+    period after it only when the command stamped k T has arrived from every axis of
+    ``lockstep_axes`` (the others hold neutral). The rules of waiting (the first sample
+    published again until the controllers answer it; later a resend, then a neutral period
+    after ``lockstep_timeout`` of wall time, counted and reported) are those of
+    :class:`hydroservo_ros.experiment.lockstep.LockstepGate`. Every node of the graph runs with
+    use_sim_time, the controllers and the reference with ``clock_mode: lockstep``; the bag is
+    then the in-process run (:mod:`hydroservo_ros.experiment.runner`), sample for sample, at
+    whatever speed the machine allows (/diagnostics, on the wall clock, gives it as
+    ``real_time_factor``). ``command_timeout`` and ``max_catch_up`` do not apply.
+
 Valve commands
     /<axis>/valve_cmd (sensor_msgs/JointState, ``effort[0]``, reliable) are held (zero-order
     hold) until the next one; a command older than ``command_timeout`` or not finite means
@@ -96,10 +109,17 @@ class LockstepDriver:
         self.axes = AXES if options.lockstep_axes == 'both' else (options.lockstep_axes,)
         self.timeout_ns = int(options.lockstep_timeout * NS_PER_S)
         self.gate = LockstepGate(self.axes, self.timeout_ns)
+        period = 1.0 / node.bench.simulation.sensor_rate
+        self.last_step = (int(round(options.lockstep_end_time / period))
+                          if options.lockstep_end_time > 0.0 else None)
+        self._first_answer_ns: int | None = None
         self.wall = Clock(clock_type=ClockType.STEADY_TIME)
         self._clock_msg = ClockMsg()
         self._clock_pub = node.create_publisher(ClockMsg, '/clock', CLOCK_QOS)
         self._sample: dict[str, Any] = {}
+        rank = {axis: i for i, axis in enumerate(self.axes)}
+        self._order = sorted(range(len(node._out)), key=lambda i: (
+            node._out[i][3] != 'pump', rank.get(node._out[i][2], len(rank))))
         self._window = (0, 0)          # (wall ns, steps) at the last diagnostics
 
     def _wall_ns(self) -> int:
@@ -122,9 +142,11 @@ class LockstepDriver:
         self.gate.open_sample(stamp, self._wall_ns())
 
     def _send(self, stamp_ns: int) -> None:
+        # What a controller waits for goes first: the shared pump sensor, then the controlled
+        # axes; /clock last (the nodes' sample matching does not need it).
+        self.node.publish_sample(self._sample, stamp_ns, self._order)
         set_stamp(self._clock_msg.clock, stamp_ns)
         self._clock_pub.publish(self._clock_msg)
-        self.node.publish_sample(self._sample, stamp_ns)
 
     def command_callback(self, axis: str):
         """Return the /<axis>/valve_cmd callback: an answer to the open sample, or not."""
@@ -136,13 +158,25 @@ class LockstepDriver:
 
     def _advance(self) -> None:
         node = self.node
+        if self.last_step is not None and node._steps >= self.last_step:
+            return                      # the end of the run: hold the last sample
+        if self._first_answer_ns is None:
+            self._first_answer_ns = self._wall_ns()
         commands = self.gate.commands()
         node._held.update(commands)
         node.plant.step(node._period, commands)
         node._steps += 1
         self._open(node.plant.measure())
+        if self.last_step is not None and node._steps >= self.last_step:
+            wall = (self._wall_ns() - self._first_answer_ns) / NS_PER_S
+            sim = node._steps * node._period
+            node.get_logger().info(
+                f'lockstep: end of run at {sim:.3f} s simulated, {wall:.3f} s of wall time '
+                f'from the first answer (real-time factor {sim / wall:.3f}); holding')
 
     def _on_wall(self) -> None:
+        if self.last_step is not None and self.node._steps >= self.last_step:
+            return
         action = self.gate.on_wall(self._wall_ns())
         if action == RESEND:
             self._send(self.gate.sample_ns)
@@ -232,12 +266,12 @@ class PlantSimNode(BenchNode):
 
         from sensor_msgs.msg import JointState
         self._command_clock = CommandClock(self.get_logger(), options.command_timeout)
-        self._lockstep = (LockstepDriver(self, options)
-                          if options.clock_mode == 'lockstep' else None)
         self._out: list[tuple[Any, Any, str, Any]] = []   # (publisher, message, axis, kind)
         for msg_type, topic, axis, kind, msg in sensor_outputs():
             self._out.append((self.create_publisher(msg_type, topic, SENSOR_QOS), msg, axis,
                               kind))
+        self._lockstep = (LockstepDriver(self, options)
+                          if options.clock_mode == 'lockstep' else None)
         for axis in AXES:
             callback = (self._lockstep.command_callback(axis) if self._lockstep is not None
                         else self._command_callback(axis))
@@ -357,9 +391,14 @@ class PlantSimNode(BenchNode):
         self._total.add(late, lag_ns, skipped_ns)
         self._publish(self.plant.measure(), self._t0_ns + self._steps * period_ns)
 
-    def publish_sample(self, measurement: dict[str, Any], stamp_ns: int) -> None:
-        """Publish every sensor topic of ``measurement``, stamped ``stamp_ns``."""
-        self._publish(measurement, stamp_ns)
+    def publish_sample(self, measurement: dict[str, Any], stamp_ns: int,
+                       order: list[int]) -> None:
+        """Publish every sensor topic of ``measurement``, stamped ``stamp_ns``, in ``order``."""
+        out = self._out
+        for i in order:
+            pub, msg, axis, kind = out[i]
+            fill_sensor_message(msg, kind, measurement[axis], stamp_ns)
+            pub.publish(msg)
 
     def _publish(self, measurement: dict[str, Any], stamp_ns: int) -> None:
         for pub, msg, axis, kind in self._out:

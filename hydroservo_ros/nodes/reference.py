@@ -31,7 +31,9 @@ Lockstep (``clock_mode: lockstep``, launch argument ``clock:=lockstep``)
     No timer: one reference per /<axis>/position sample, stamped with that sample's stamp, at
     the profile time since the first sample (``rate`` and ``start_with_position`` are unused),
     so the controller can match the reference of each sample by its stamp, as the in-process
-    runner evaluates the profile at each sample instant.
+    runner evaluates the profile at each sample instant. From the second sample on, each
+    sample's reference goes out when the sample before it arrives (its stamp: the last one
+    plus the last interval), so the controller has it before the sample itself.
 
 The excite profile (the identification experiment, docs/identification.md) has a position
 guard: once a measured position leaves its band (``profiles.guard_band``) the node publishes a
@@ -83,6 +85,8 @@ class ReferenceNode(BenchNode):
         self._guard_tripped = False
         self._lockstep = params.clock_mode == 'lockstep'
         self._t0_stamp: int | None = None     # lockstep: stamp of the first position sample
+        self._last_stamp: int | None = None   # lockstep: stamp of the last position sample
+        self._ahead: int | None = None        # lockstep: stamp of the reference sent ahead
         self._tau = 0.0                         # profile time of the last reference [s]
 
         from sensor_msgs.msg import JointState
@@ -124,7 +128,7 @@ class ReferenceNode(BenchNode):
             self._guard_tripped = False  # a new profile is the operator's restart
             if params.restart_on_change:
                 self._t0_ns = None
-                self._t0_stamp = None
+                self._t0_stamp = self._last_stamp = self._ahead = None
             self.get_logger().info(f'profile now {params.profile}')
         self._config.publish(flatten(params), stroke=self.stroke)
 
@@ -141,10 +145,24 @@ class ReferenceNode(BenchNode):
             self.get_logger().info(f'first {topics.position(self.axis)} message: profile '
                                    'time starts')
         if self._lockstep:
-            stamp = msg.header.stamp.sec * NS_PER_S + msg.header.stamp.nanosec
-            if self._t0_stamp is None:
-                self._t0_stamp = stamp
+            self._lockstep_sample(msg.header.stamp.sec * NS_PER_S + msg.header.stamp.nanosec)
+
+    def _lockstep_sample(self, stamp: int) -> None:
+        """Publish the reference of sample ``stamp`` (unless sent already) and the next one's.
+
+        The next sample's stamp is this one plus the last interval: sent ahead, the
+        reference is at the controller before the sample is, so the loop does not wait for
+        this node (one hop less per sample). A sample published again gets its reference
+        again (the first one may have been lost).
+        """
+        if self._t0_stamp is None:
+            self._t0_stamp = stamp
+        last, self._last_stamp = self._last_stamp, stamp
+        if stamp != self._ahead or stamp == last:
             self._publish_at(stamp, (stamp - self._t0_stamp) / NS_PER_S)
+        if last is not None and stamp > last:
+            self._ahead = stamp + (stamp - last)
+            self._publish_at(self._ahead, (self._ahead - self._t0_stamp) / NS_PER_S)
 
     def _on_timer(self) -> None:
         t = now_ns(self)
