@@ -56,7 +56,15 @@ def test_bench_ros_runs_the_graph_and_prints_its_figures():
          '--executors', 'events'], capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stderr[-3000:]
     out = json.loads(result.stdout)
-    (run,) = out['runs']
+    run, lockstep = out['runs']
+    assert (run['clock'], lockstep['clock']) == ('realtime', 'lockstep')
+    # Lockstep: the bag equals the offline run; duration + 1 s simulated, every sample.
+    assert lockstep['exit_codes'] == dict.fromkeys(lockstep['exit_codes'], 0)
+    assert lockstep['simulated_s'] == pytest.approx(4.0)
+    assert lockstep['samples_recorded'] == lockstep['samples_simulated'] == 4001
+    assert lockstep['max_abs_dx_m'] < 1e-9 and lockstep['max_abs_du'] < 1e-9, lockstep
+    assert 0.0 < lockstep['real_time_factor'] < 100.0
+    assert set(lockstep['cpu_percent']) == set(run['cpu_percent'])
     assert run['executor'] == 'events'
     assert run['exit_codes'] == dict.fromkeys(run['exit_codes'], 0)
     assert set(run['cpu_percent']) == {'recorder', 'plant_sim', 'smc_controller', 'reference'}

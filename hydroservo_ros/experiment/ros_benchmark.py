@@ -35,6 +35,14 @@ run, from the recorder's bag and /proc:
 - ``tracking``: max |e| over the window and its ratio to the offline lockstep run of the
   same configuration (:func:`hydroservo_ros.experiment.runner.run_axis`).
 
+With ``--clocks`` including ``lockstep`` (the default runs both), one more run puts every node
+in lockstep (use_sim_time, ``clock_mode: lockstep``, plant_sim's ``lockstep_end_time`` at
+``--duration`` + 1 s, events executor) and prints ``real_time_factor`` (simulated s per wall s
+from plant_sim's first answered sample to its end of run, its own log line), the samples
+recorded, ``max_abs_dx_m`` and ``max_abs_du`` (the bag's measured positions and commands
+against :func:`~hydroservo_ros.experiment.runner.run_axis` of the same files, sample by
+sample) and the CPU per node over the run.
+
 The graph is private: a random ROS_DOMAIN_ID (101-232), discovery on localhost only, Fast
 DDS over shared memory (unless FASTDDS_BUILTIN_TRANSPORTS is set). Needs rclpy in the
 interpreter's environment (the ``ros`` extra or a sourced Jazzy); this module itself does
