@@ -14,7 +14,7 @@
 
 """Real ROS 2 Jazzy: sim.launch.py in closed loop, recorded, compared with the lockstep run.
 
-For each controller (linear, smc with its default variant sigmoid) on each axis,
+For each controller (linear, smc with its default variant sigmoid), each on one axis,
 ``ros2 launch hydroservo_ros sim.launch.py controller:=C axis:=A profile:=hold record:=true``
 runs as a real process (the package found through the ``ros_package`` fixture), with the
 parameter set of :func:`launch_runs.write_config` (``config_dir:=``): the bench at 50 Hz.
@@ -79,8 +79,9 @@ MAX_RATIO = (1 / 2, 2.0, 7.0)
 RMS_RATIO = (1 / 2, 2.0, 5.0)
 
 
-@pytest.mark.parametrize('axis', ['compression', 'traction'])
-@pytest.mark.parametrize('controller', ['linear', 'smc'])
+# Each controller and each axis once (the four pairs cost 74 s of CI; the lockstep tests
+# check both laws on both axes exactly: test_lockstep_ros.py).
+@pytest.mark.parametrize('controller, axis', [('linear', 'compression'), ('smc', 'traction')])
 def test_sim_launch_tracks_like_lockstep(ros_package, ros2_cli, processes, tmp_path,
                                          controller, axis):
     config = write_config(tmp_path / 'config', RATE, REFERENCE_RATE, STALE_TIMEOUT,
