@@ -31,13 +31,15 @@ conftest.py before rclpy is imported; every process started here inherits it.
 
 from __future__ import annotations
 
+import contextlib
 import os
 from pathlib import Path
+import random
 import signal
 import subprocess
 import sys
 import time
-from typing import Any, Callable, Iterable, Mapping, Sequence
+from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
 import uuid
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -46,6 +48,26 @@ CONFIG = ROOT / 'config'
 BIN = Path(sys.executable).parent
 
 SEVERITY = {'DEBUG': 10, 'INFO': 20, 'WARN': 30, 'ERROR': 40, 'FATAL': 50}
+
+
+@contextlib.contextmanager
+def private_domain() -> Iterator[int]:
+    """Run the block in a ROS domain of its own (101-232), restored afterwards.
+
+    Outside conftest.py's 1-100: other test sessions on the machine (random domains in
+    1-100) run plant_sim and controllers too, and one in the same domain would join this
+    graph. Processes started inside inherit it.
+    """
+    previous = os.environ.get('ROS_DOMAIN_ID')
+    domain = random.SystemRandom().randint(101, 232)
+    os.environ['ROS_DOMAIN_ID'] = str(domain)
+    try:
+        yield domain
+    finally:
+        if previous is None:
+            os.environ.pop('ROS_DOMAIN_ID', None)
+        else:
+            os.environ['ROS_DOMAIN_ID'] = previous
 
 
 def ros_args(*files: Path | str, **params: Any) -> list[str]:

@@ -49,8 +49,6 @@ not the one the lockstep run computes. At 100 Hz the graph keeps its rate and tr
 15 % of the lockstep run (the real-time graph issue, issue 10, measured 4.28 against 3.71 mm).
 """
 
-import os
-import random
 import signal
 
 from hydroservo_ros import topics
@@ -95,14 +93,15 @@ def _closed_loop(tmp, config, rate, seconds):
 
     Yield its bag, processes, exit codes, the commands and the probe's position stamps [ns].
     """
+    from ros_harness import private_domain
+    with private_domain():      # the processes inherit it; restored afterwards
+        yield from _loop(tmp, config, rate, seconds)
+
+
+def _loop(tmp, config, rate, seconds):
     from ros_harness import NodeProcess, RosGraph
     from sensor_msgs.msg import JointState
     bag = tmp / 'bag'
-    # A domain of its own, outside conftest.py's 1-100: other test sessions on the machine
-    # (random domains in 1-100) run plant_sim and controllers too, and one in the same domain
-    # would join this loop. The processes inherit it; restored afterwards.
-    session_domain = os.environ['ROS_DOMAIN_ID']
-    os.environ['ROS_DOMAIN_ID'] = str(random.SystemRandom().randint(101, 232))
     ros = RosGraph()
     procs = {}
     try:
@@ -137,7 +136,6 @@ def _closed_loop(tmp, config, rate, seconds):
         for proc in procs.values():
             proc.close()
         ros.close()
-        os.environ['ROS_DOMAIN_ID'] = session_domain
 
 
 @pytest.fixture(scope='module')
