@@ -93,6 +93,7 @@ import can
 
 from hydroservo_ros.can.codec import (AXIS_QUANTITIES, BusMapping, DecodedFrame, E2EParams,
                                       FrameCodec, FrameStatus, load_database)
+from hydroservo_ros.can.sockets import set_receive_buffer, socket_drops
 from hydroservo_ros.model.measurement import AXES, AxisMeasurement
 from hydroservo_ros.params import load_split, param, ParameterError
 
@@ -110,12 +111,21 @@ COUNTER_NAMES: tuple[str, ...] = (
     'tx_error', 'bus_error', 'bus_state_change', 'reconnect', 'reconnect_failure',
     'invalid_command', 'command_after_stop', 'clock_mismatch', 'watchdog_timeout',
     'clipped_command', 'callback_error', 'internal_error', 'log_error', 'own_echo',
-    'sensor_loss')
+    'sensor_loss', 'kernel_drops')
 #: How long [s] the diagnostics stay at ERROR after the last foreign valve command frame.
 FOREIGN_ALARM_HOLD = 5.0
-#: Sent frames remembered to recognise their echo (udp_multicast loops them back): 0.25 s of
-#: both command frames at 500 Hz.
-ECHO_MEMORY = 256
+#: Sent frames remembered to recognise their echo (udp_multicast loops them back): 4 s of
+#: both command frames at 500 Hz, so that the echoes still count as such when the receive
+#: thread is seconds behind (a 10,000-frame burst took 0.6 s to work off; with 256 frames,
+#: 0.25 s, 72 echoes of one burst were taken for another sender's frames).
+ECHO_MEMORY = 4096
+#: A command sent on arrival (``send_on_command``) leaves at once unless the axis' last frame
+#: is younger than this many command periods: faster commands are coalesced, the latest value
+#: goes out with the next frame.
+ON_COMMAND_MIN_GAP = 0.9
+#: The tick skips an axis whose last frame a command sent less than this many command
+#: periods ago, so command-driven frames are not doubled by the timer's.
+TICK_SKIP_AFTER_COMMAND = 0.75
 
 log = logging.getLogger(__name__)
 
@@ -177,6 +187,15 @@ class BridgeParams:
                                 low=0.0, high=1.0)
     raw_log_file: str = param('', '-', 'assumed', 'raw frame log (.asc or .blf, can.Logger); '
                               'empty = off')
+    send_on_command: bool = param(True, '-', 'measured (issue 15)', 'send the command frame '
+                                  'of an axis when its command arrives (at most one per 0.9 '
+                                  'period); the timer sends the frames no command did, the '
+                                  'watchdog and neutral as before; false: the timer only')
+    receive_buffer: int = param(33554432, 'byte', 'measured (issue 15: a 10,000-frame burst '
+                                'needs about 13 MB on udp_multicast)',
+                                'kernel receive buffer of the bus socket (SO_RCVBUF; beyond '
+                                'net.core.rmem_max only with CAP_NET_ADMIN); 0 = the kernel '
+                                'default', low=0, high=1073741824)
     reconnect: ReconnectParams = field(default_factory=ReconnectParams)
     e2e: E2EParams = field(default_factory=E2EParams)
     mapping: BusMapping = field(default_factory=BusMapping)
@@ -407,6 +426,11 @@ class BridgeCore:
         self._commands: dict[str, tuple[float, float | None]] = dict.fromkeys(AXES, (0.0, None))
         self._timed_out = dict.fromkeys(AXES, True)
         self._sent = dict.fromkeys(AXES, 0.0)
+        # time of the last command frame of each axis [s], whether a command sent it, and
+        # whether a command arrived since (its value not on the bus yet)
+        self._last_frame = dict.fromkeys(AXES, -math.inf)
+        self._by_command = dict.fromkeys(AXES, False)
+        self._pending = dict.fromkeys(AXES, False)
         self._values: dict[str, dict[str, tuple[float, float]]] = {a: {} for a in AXES}
         self._pump: tuple[float, float] | None = None
         self._latest: dict[str, AxisMeasurement | None] = dict.fromkeys(AXES)
@@ -429,6 +453,10 @@ class BridgeCore:
         self._foreign_last: float | None = None
         self._attempts = 0
         self.last_error = ''
+        # the bus socket's kernel receive buffer [bytes] and drop counter (None: no socket)
+        self._rx_buffer: int | None = None
+        self._drops_base: int | None = None
+        self._drops_closed = 0
         # message maps, filled by configure()
         self._sensor_map: dict[str, list[tuple[str, str | None, str]]] = {}
         self._triggers: dict[str, list[str]] = {}
@@ -612,6 +640,27 @@ class BridgeCore:
             self.log.warning('invalid valve command %r for %s replaced by neutral', value, axis)
             v = 0.0
         self._commands[axis] = (v, now if stamp is None else stamp)
+        self._pending[axis] = True
+        if self.params.send_on_command:
+            self._send_on_command(axis, now)
+
+    def _send_on_command(self, axis: str, now: float) -> None:
+        """Send the frame of ``axis`` now (event-driven), unless the tick must decide.
+
+        Only while active and connected with no pending bus error, after the same sensor
+        supervision the tick does (so a stale sensor gives neutral here too), and not within
+        :data:`ON_COMMAND_MIN_GAP` periods of the axis' last frame.
+        """
+        with self._tx_lock:
+            if (not self._active or self._stopping or self._bus_error is not None
+                    or self._state is not BridgeState.CONNECTED):
+                return
+            if now - self._last_frame[axis] < ON_COMMAND_MIN_GAP * self.params.command_period:
+                return
+            self._supervise_sensors(now)
+            # a send failure is left to the next tick (failure handling, reconnect timing)
+            if self._send_command(axis, self._command_value(axis, now), now, defer=True):
+                self._by_command[axis] = True
 
     def tick(self, now: float | None = None) -> None:
         """One command period: receive (lockstep), supervise the bus, send one frame per axis.
@@ -634,9 +683,14 @@ class BridgeCore:
             self._supervise_sensors(now)
             if not self._active:
                 return
+            skip = TICK_SKIP_AFTER_COMMAND * self.params.command_period
             for axis in AXES:
+                if (self._by_command[axis] and not self._pending[axis]
+                        and now - self._last_frame[axis] < skip):
+                    continue               # a command sent this period's frame already
                 if not self._send_command(axis, self._command_value(axis, now), now):
                     return
+                self._by_command[axis] = False
 
     def poll(self, now: float | None = None, max_frames: int = 10000) -> int:
         """Process every frame waiting in the receive queue (lockstep mode).
@@ -682,15 +736,17 @@ class BridgeCore:
         self._timed_out[axis] = False
         return 0.0 if self._sensor_loss else value
 
-    def _send_command(self, axis: str, value: float, now: float) -> bool:
+    def _send_command(self, axis: str, value: float, now: float, defer: bool = False) -> bool:
         ref = self._command_refs[axis]
         assert self.codec is not None
         frame = self.codec.encode(ref.message, {ref.signal: value})
         if frame.clipped:
             self.counters['clipped_command'] += 1
-        if not self._send(frame.to_can(), now):
+        if not self._send(frame.to_can(), now, defer):
             return False
         self._sent[axis] = value
+        self._last_frame[axis] = now
+        self._pending[axis] = False
         return True
 
     def _send_neutral(self) -> None:
@@ -711,14 +767,18 @@ class BridgeCore:
             self.counters['frames_tx'] += 1
             self._log_frame(msg, rx=False)
 
-    def _send(self, msg: can.Message, now: float) -> bool:
+    def _send(self, msg: can.Message, now: float, defer: bool = False) -> bool:
+        """Send ``msg``; on failure report a bus failure now, or with ``defer`` at the tick."""
         assert self._bus is not None
         self._remember(msg)
         try:
             self._bus.send(msg, timeout=self.params.send_timeout)
         except Exception as exc:  # noqa: BLE001 - CanOperationError, CanTimeoutError, OSError
             self.counters['tx_error'] += 1
-            self._bus_failure(now, f'send failed: {exc}')
+            if not defer:
+                self._bus_failure(now, f'send failed: {exc}')
+            elif self._bus_error is None:
+                self._bus_error = f'send failed: {exc}'
             return False
         self.counters['frames_tx'] += 1
         self._tx_rates.setdefault(msg.arbitration_id, RateMeter()).add(now)
@@ -862,6 +922,13 @@ class BridgeCore:
 
     def _attach(self, bus: can.BusABC) -> None:
         self._generation += 1
+        self._rx_buffer = set_receive_buffer(bus, self.params.receive_buffer)
+        if self._rx_buffer is not None and self._rx_buffer < self.params.receive_buffer:
+            self.log.warning('receive buffer of the bus socket is %d bytes, asked for %d: '
+                             'raise net.core.rmem_max (or grant CAP_NET_ADMIN), a burst of '
+                             'frames may be dropped by the kernel', self._rx_buffer,
+                             self.params.receive_buffer)
+        self._drops_base = socket_drops(bus)
         self._bus = bus
         self._bus_error = None
         self._bus_state = None
@@ -877,6 +944,9 @@ class BridgeCore:
         self._generation += 1
         notifier, self._notifier = self._notifier, None
         bus, self._bus = self._bus, None
+        if bus is not None:
+            self._drops_closed = self.kernel_drops(bus)
+            self._drops_base = None
         if notifier is not None:
             try:
                 notifier.stop(timeout=1.0)
@@ -1080,6 +1150,17 @@ class BridgeCore:
 
     # -- diagnostics --------------------------------------------------------------------------
 
+    def kernel_drops(self, bus: can.BusABC | None = None) -> int:
+        """Frames the kernel dropped at the bus socket, since this core was made (full buffer).
+
+        Summed over reconnects; only where the socket reports it (udp_multicast on Linux),
+        else 0. A drop here never reached the bridge: compare ``frames_rx`` for drops in it.
+        """
+        bus = self._bus if bus is None else bus
+        base = self._drops_base
+        now = socket_drops(bus) if bus is not None and base is not None else None
+        return self._drops_closed + (0 if now is None or base is None else now - base)
+
     def signal_ages(self, now: float | None = None) -> dict[str, float]:
         """Age [s] of the last value of every mapped quantity (inf if never received).
 
@@ -1160,6 +1241,8 @@ class BridgeCore:
                 error.append(f'rig {rig.state}')
             elif rig.state != 'OK':
                 warn.append(f'rig {rig.state}')
+        self.counters['kernel_drops'] = self.kernel_drops()
+        values['rx_buffer_bytes'] = -1 if self._rx_buffer is None else self._rx_buffer
         for key in sorted(self.counters):
             values[f'count.{key}'] = int(self.counters[key])
         foreign = self._foreign_last

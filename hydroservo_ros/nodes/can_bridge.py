@@ -111,8 +111,9 @@ from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackRet
 NODE_NAME = 'can_bridge'
 #: Period of the /diagnostics status [s] (diagnostic_msgs convention).
 DIAGNOSTICS_PERIOD = 1.0
-#: Samples buffered between the receive thread and the tick timer (about 30 periods per axis).
-QUEUE_LENGTH = 64
+#: Samples buffered between the receive thread and the tick timer: 4 s of both axes at 500 Hz,
+#: so that a stalled executor (100 ms stalls measured on 2 cores, issue 15) loses none.
+QUEUE_LENGTH = 4096
 _LEVELS = {'OK': messages.OK, 'WARN': messages.WARN, 'ERROR': messages.ERROR}
 
 
