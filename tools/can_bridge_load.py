@@ -41,7 +41,9 @@ It prints, as JSON:
   sensor identifiers) sent as fast as one process can: how many the listener received, how
   many the bridge's core counted as rejected (unknown_id + bad_dlc + bad_checksum), the
   kernel drops of the bridge's socket, the samples the node dropped, the longest gap in
-  the command frames around the burst and the time until they are back at their period.
+  the command frames around the burst and the time from the burst's last frame until they
+  are back at their period (50 intervals in a row of at most 2 periods); the same for the
+  emulator's frames, which has the same burst to work off.
 """
 
 from __future__ import annotations
@@ -111,7 +113,7 @@ class Proc:
         self.log = work / f'{name}.log'
         self._file = open(self.log, 'wb')
         self.proc = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=self._file,
-                                     stderr=subprocess.STDOUT, env=env, cwd=ROOT,
+                                     stderr=subprocess.STDOUT, env=env, cwd=work,
                                      start_new_session=True)
 
     def output(self) -> str:
@@ -161,10 +163,15 @@ class Proc:
 
 
 def write_config(work: Path, executor: str) -> Path:
-    """Copy config/ to ``work``/config with the loop at RATE over udp_multicast."""
+    """Copy config/ to ``work``/config with the loop at RATE over udp_multicast.
+
+    The config/ of the hydroservo_ros that Python imports, so that ``PYTHONPATH=OTHER_TREE``
+    measures another tree's bridge with its own files.
+    """
     import yaml
+    from hydroservo_ros.can.bridge import default_config_dir
     config = work / 'config'
-    shutil.copytree(ROOT / 'config', config)
+    shutil.copytree(default_config_dir(), config)      # that of the hydroservo_ros imported
 
     def edit(name: str, section: str, **values: Any) -> None:
         path = config / name
@@ -201,53 +208,48 @@ def command_stats(rows: list[Any], t0: float, t1: float, period: float,
     return out
 
 
-def recovery(rows: list[Any], start: float, period: float,
+def recovery(rows: list[Any], start: float, end: float, period: float, fid: int = 0x100,
              run: int = 50) -> dict[str, float | None]:
-    """Longest command gap after ``start`` and when the stream is back at its period."""
-    stamps = sorted(r[0] for r in rows if r[1] == 0x100 and r[0] >= start - 0.1)
+    """Longest gap of ``fid``'s frames from ``start`` on, when they are back at their period.
+
+    Back at the period: the first of ``run`` intervals in a row of at most 2 periods that
+    begins after ``end`` (the burst's last frame), counted from ``end``.
+    """
+    stamps = sorted(r[0] for r in rows if r[1] == fid and r[0] >= start - 0.1)
     gaps = [(b - a, b) for a, b in zip(stamps, stamps[1:])]
     worst = max((g for g, _ in gaps), default=None)
     back = None
     ok = 0
-    for gap, t in gaps:
+    for k, (gap, t) in enumerate(gaps):
         ok = ok + 1 if gap <= 2.0 * period else 0
-        if ok == run and t - run * period >= start:
-            back = t - run * period - start
+        first = gaps[k - run + 1][1] - gaps[k - run + 1][0] if ok >= run else None
+        if first is not None and first >= end:
+            back = max(0.0, first - end)
             break
     return {'longest_gap_ms': None if worst is None else round(worst * 1e3, 2),
             'back_at_period_after_ms': None if back is None else round(back * 1e3, 1)}
 
 
 def garbage(n: int) -> list[Any]:
-    """``n`` frames the bridge must reject: unknown ids, wrong DLC, bad checksums.
+    """Return the burst: :func:`hydroservo_ros.can.emulator.garbage_frames` (seed 15).
 
-    Half on unknown identifiers (0x700-0x70F), a quarter AxisCompression with 5 bytes
-    instead of 8, a quarter AxisTraction with 8 bytes whose checksum is wrong. The same
-    frames every call (seeded).
+    From this tree's emulator module where the imported hydroservo_ros (another tree,
+    measured for comparison) has none.
     """
-    import can
     from hydroservo_ros.can.bridge import BridgeParams, resolve_config_file
-    from hydroservo_ros.can.codec import FrameCodec, FrameStatus, load_database
+    from hydroservo_ros.can.codec import FrameCodec, load_database
+    try:
+        from hydroservo_ros.can.emulator import garbage_frames
+    except ImportError:
+        import importlib.util
+        spec = importlib.util.spec_from_file_location(
+            '_emulator_here', ROOT / 'hydroservo_ros' / 'can' / 'emulator.py')
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+        garbage_frames = module.garbage_frames
     params = BridgeParams()
-    codec = FrameCodec(load_database(resolve_config_file(params.dbc_file)), params.e2e)
-    rng = random.Random(15)
-    frames = []
-    for k in range(n):
-        kind = k % 4
-        data = bytearray(rng.randrange(256) for _ in range(8))
-        if kind in (0, 1):
-            fid = 0x700 + k % 16
-        elif kind == 2:
-            fid, data = 0x200, data[:5]
-        else:
-            fid = 0x201
-            while True:
-                msg = can.Message(arbitration_id=fid, data=data, is_extended_id=False)
-                if codec.decode(msg, check_counter=False).status is FrameStatus.BAD_CHECKSUM:
-                    break
-                data[0] ^= 0x01
-        frames.append(can.Message(arbitration_id=fid, data=bytes(data), is_extended_id=False))
-    return frames
+    return garbage_frames(FrameCodec(load_database(resolve_config_file(params.dbc_file)),
+                                     params.e2e), n)
 
 
 # -- the measurement (inside the namespace) ---------------------------------------------------
@@ -424,7 +426,13 @@ def measure(args: argparse.Namespace) -> dict[str, Any]:
         if result['burst']:
             t_start = result['burst'].pop('t_start')
             result['burst']['listener_received'] = listener_garbage(rows, args.burst)
-            result['burst']['command_frames_after_burst'] = recovery(rows, t_start, period)
+            sent = [r[0] for r in rows if 0x700 <= r[1] < 0x710]
+            end = max(sent) if sent else t_start
+            result['burst']['on_the_wire_s'] = round(end - t_start, 3)
+            result['burst']['command_frames_after_burst'] = recovery(rows, t_start, end,
+                                                                     period)
+            result['burst']['rig_sensor_frames_after_burst'] = recovery(rows, t_start, end,
+                                                                        period, 0x200)
     if not args.keep:
         shutil.rmtree(work, ignore_errors=True)
     else:

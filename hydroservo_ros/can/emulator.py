@@ -71,7 +71,7 @@ from typing import Protocol, Sequence
 import can
 from hydroservo_ros.can.bridge import (BridgeParams, default_config_dir, load_bridge_params,
                                        open_bus, resolve_config_file)
-from hydroservo_ros.can.codec import BusMapping, FrameCodec, load_database
+from hydroservo_ros.can.codec import BusMapping, FrameCodec, FrameStatus, load_database
 from hydroservo_ros.model.measurement import AXES, AxisMeasurement
 from hydroservo_ros.params import load_params, param, ParameterError
 import yaml
@@ -396,6 +396,48 @@ class RigEmulator:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+# --------------------------------------------------------------------------------------------
+# Fault injection
+# --------------------------------------------------------------------------------------------
+
+#: First of the 16 identifiers :func:`garbage_frames` uses for frames no DBC entry has.
+GARBAGE_ID_BASE = 0x700
+
+
+def garbage_frames(codec: FrameCodec, n: int, seed: int = 15) -> list[can.Message]:
+    """Return ``n`` frames a bridge must reject, the same ones for the same seed.
+
+    Half on identifiers the DBC does not know (:data:`GARBAGE_ID_BASE` + 0..15, 8 random
+    bytes; ``unknown_id``), a quarter on AxisCompression with 5 bytes instead of 8
+    (``bad_dlc``), a quarter on AxisTraction with 8 bytes whose checksum is wrong
+    (``bad_checksum``), in that order, repeated.
+
+    Args:
+        codec: The bench bus codec (for the identifiers and to make sure each checksum is
+            wrong); its counters are not touched.
+        n: Number of frames.
+        seed: Seed of the random payloads.
+    """
+    import random
+    rng = random.Random(seed)
+    short, bad_crc = codec.frame_id('AxisCompression'), codec.frame_id('AxisTraction')
+    frames = []
+    for k in range(n):
+        data = bytearray(rng.randrange(256) for _ in range(8))
+        kind = k % 4
+        if kind in (0, 1):
+            fid = GARBAGE_ID_BASE + k % 16
+        elif kind == 2:
+            fid, data = short, data[:5]
+        else:
+            fid = bad_crc
+            while codec.decode(can.Message(arbitration_id=fid, data=data, is_extended_id=False),
+                               check_counter=False).status is not FrameStatus.BAD_CHECKSUM:
+                data[0] ^= 0x01
+        frames.append(can.Message(arbitration_id=fid, data=bytes(data), is_extended_id=False))
+    return frames
 
 
 # --------------------------------------------------------------------------------------------

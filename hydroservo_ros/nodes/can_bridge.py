@@ -114,6 +114,11 @@ DIAGNOSTICS_PERIOD = 1.0
 #: Samples buffered between the receive thread and the tick timer: 4 s of both axes at 500 Hz,
 #: so that a stalled executor (100 ms stalls measured on 2 cores, issue 15) loses none.
 QUEUE_LENGTH = 4096
+#: GIL switch interval of the can_bridge process [s] (CPython's default: 5 ms). While the
+#: receive thread works off a burst of frames, the executor thread waits up to one switch
+#: interval for each GIL acquisition (the receive thread takes the GIL back after every
+#: recv); 5 ms per acquisition cost the 2 ms command frames tens of ms (issue 15).
+SWITCH_INTERVAL = 2.0e-4
 _LEVELS = {'OK': messages.OK, 'WARN': messages.WARN, 'ERROR': messages.ERROR}
 
 
@@ -480,9 +485,12 @@ def main(args: list[str] | None = None) -> int:
     the signal stops the executor, the ``shutdown`` transition sends the neutral frames and
     closes the bus while the context is valid, then rclpy shuts down.
 
+    The process's GIL switch interval is set to :data:`SWITCH_INTERVAL` first (see there).
+
     Returns:
         0 after a normal stop, 1 if the parameters are invalid.
     """
+    sys.setswitchinterval(min(sys.getswitchinterval(), SWITCH_INTERVAL))
     return run(lambda: CanBridgeNode(base_dir=params_file_dir(args)), NODE_NAME, args)
 
 
