@@ -119,13 +119,17 @@ FOREIGN_ALARM_HOLD = 5.0
 #: thread is seconds behind (a 10,000-frame burst took 0.6 s to work off; with 256 frames,
 #: 0.25 s, 72 echoes of one burst were taken for another sender's frames).
 ECHO_MEMORY = 4096
-#: A command sent on arrival (``send_on_command``) leaves at once unless the axis' last frame
-#: is younger than this many command periods: faster commands are coalesced, the latest value
-#: goes out with the next frame.
+#: A command (``send_on_command``) goes out on arrival unless the axis' last frame, sent for a
+#: command, is younger than this many command periods: faster commands are coalesced, the
+#: latest value goes out with the next frame (tick or command).
 ON_COMMAND_MIN_GAP = 0.9
-#: The tick skips an axis whose last frame a command sent less than this many command
-#: periods ago, so command-driven frames are not doubled by the timer's.
-TICK_SKIP_AFTER_COMMAND = 0.75
+#: ... or unless the axis' last frame, sent by the tick, is younger than this many periods:
+#: a command right behind the tick waits for the next tick instead of doubling its frame.
+ON_COMMAND_AFTER_TICK = 0.1
+#: The tick sends no frame for an axis whose last frame, sent for a command, is younger than
+#: this many periods and carries the latest command: commands at the rate give one frame per
+#: period (sent on arrival); a late or missing one is filled in by the tick.
+TICK_SKIP_AFTER_COMMAND = 0.95
 
 log = logging.getLogger(__name__)
 
@@ -649,13 +653,15 @@ class BridgeCore:
 
         Only while active and connected with no pending bus error, after the same sensor
         supervision the tick does (so a stale sensor gives neutral here too), and not within
-        :data:`ON_COMMAND_MIN_GAP` periods of the axis' last frame.
+        :data:`ON_COMMAND_MIN_GAP` periods of the axis' last command-driven frame nor
+        :data:`ON_COMMAND_AFTER_TICK` of its last tick-driven one (the tick sends it then).
         """
         with self._tx_lock:
             if (not self._active or self._stopping or self._bus_error is not None
                     or self._state is not BridgeState.CONNECTED):
                 return
-            if now - self._last_frame[axis] < ON_COMMAND_MIN_GAP * self.params.command_period:
+            gap = ON_COMMAND_MIN_GAP if self._by_command[axis] else ON_COMMAND_AFTER_TICK
+            if now - self._last_frame[axis] < gap * self.params.command_period:
                 return
             self._supervise_sensors(now)
             # a send failure is left to the next tick (failure handling, reconnect timing)
