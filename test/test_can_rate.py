@@ -282,6 +282,36 @@ def test_commands_at_the_rate_give_one_frame_per_period_whatever_their_phase(pha
         rig.shutdown()
 
 
+def test_a_late_command_is_filled_in_by_the_tick_with_at_most_one_extra_frame():
+    """Commands at 0.3 T after each tick; one comes 0.8 T late: the tick fills the gap."""
+    ch = channel('late')
+    rig = peer(ch)
+    codec = new_codec()
+    bridge, clock = _lockstep(ch)
+    T = bridge.params.command_period
+    start = clock.t
+    stamps = []
+
+    def at(t: float, event) -> None:
+        clock.t = start + t * T
+        event()
+        stamps.extend(clock.t for _ in values(codec, drain(rig), 'compression'))
+    try:
+        events = [(k, bridge.tick) for k in range(101)]
+        events += [(k + 0.3 + (0.8 if k == 50 else 0.0),
+                    lambda k=k: bridge.set_command('compression', 0.2 + 0.001 * k))
+                   for k in range(100)]
+        for t, event in sorted(events, key=lambda e: e[0]):
+            at(t, event)
+        gaps = [b - a for a, b in zip(stamps, stamps[1:])]
+        assert max(gaps) <= 2 * T + 1e-9
+        assert len(stamps) <= 101 + 1                 # one frame a period, one extra at most
+        assert bridge.last_sent('compression') == pytest.approx(0.299, abs=1e-4)
+    finally:
+        bridge.stop()
+        rig.shutdown()
+
+
 def test_commands_faster_than_the_rate_are_coalesced_the_latest_one_sent():
     ch = channel('fast')
     rig = peer(ch)

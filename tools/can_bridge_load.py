@@ -14,8 +14,8 @@
 
 """Measure the can_bridge in the closed loop over CAN (issue 15 item 3): prints numbers.
 
-    sudo python tools/can_bridge_load.py                       # 14 s window, then the burst
-    sudo python tools/can_bridge_load.py --seconds 20 --burst 10000 --executor single
+    .venv/bin/python tools/can_bridge_load.py        # as root: 14 s window, then the burst
+    .venv/bin/python tools/can_bridge_load.py --seconds 20 --burst 10000 --executor single
 
 A benchmark, not a test. Needs root (``ip netns``) and python-can's multicast extra. In a
 private network namespace made here (loopback only, multicast on it, deleted at the end;
@@ -245,6 +245,7 @@ def garbage(n: int) -> list[Any]:
         spec = importlib.util.spec_from_file_location(
             '_emulator_here', ROOT / 'hydroservo_ros' / 'can' / 'emulator.py')
         module = importlib.util.module_from_spec(spec)
+        sys.modules[spec.name] = module          # dataclasses look their module up there
         spec.loader.exec_module(module)
         garbage_frames = module.garbage_frames
     params = BridgeParams()

@@ -125,6 +125,8 @@ ECHO_MEMORY = 4096
 ON_COMMAND_MIN_GAP = 0.9
 #: ... or unless the axis' last frame, sent by the tick, is younger than this many periods:
 #: a command right behind the tick waits for the next tick instead of doubling its frame.
+#: (After a tick that filled in for a late command, :data:`ON_COMMAND_MIN_GAP` applies: the
+#: late command's value goes out with the next frame, not in one of its own.)
 ON_COMMAND_AFTER_TICK = 0.1
 #: The tick sends no frame for an axis whose last frame, sent for a command, is younger than
 #: this many periods and carries the latest command: commands at the rate give one frame per
@@ -434,6 +436,7 @@ class BridgeCore:
         # whether a command arrived since (its value not on the bus yet)
         self._last_frame = dict.fromkeys(AXES, -math.inf)
         self._by_command = dict.fromkeys(AXES, False)
+        self._filled = dict.fromkeys(AXES, False)     # the last frame: a tick's for a command
         self._pending = dict.fromkeys(AXES, False)
         self._values: dict[str, dict[str, tuple[float, float]]] = {a: {} for a in AXES}
         self._pump: tuple[float, float] | None = None
@@ -660,13 +663,15 @@ class BridgeCore:
             if (not self._active or self._stopping or self._bus_error is not None
                     or self._state is not BridgeState.CONNECTED):
                 return
-            gap = ON_COMMAND_MIN_GAP if self._by_command[axis] else ON_COMMAND_AFTER_TICK
+            gap = (ON_COMMAND_MIN_GAP if self._by_command[axis] or self._filled[axis]
+                   else ON_COMMAND_AFTER_TICK)
             if now - self._last_frame[axis] < gap * self.params.command_period:
                 return
             self._supervise_sensors(now)
             # a send failure is left to the next tick (failure handling, reconnect timing)
             if self._send_command(axis, self._command_value(axis, now), now, defer=True):
                 self._by_command[axis] = True
+                self._filled[axis] = False
 
     def tick(self, now: float | None = None) -> None:
         """One command period: receive (lockstep), supervise the bus, send one frame per axis.
@@ -694,9 +699,11 @@ class BridgeCore:
                 if (self._by_command[axis] and not self._pending[axis]
                         and now - self._last_frame[axis] < skip):
                     continue               # a command sent this period's frame already
+                filled = self._by_command[axis]
                 if not self._send_command(axis, self._command_value(axis, now), now):
                     return
                 self._by_command[axis] = False
+                self._filled[axis] = filled
 
     def poll(self, now: float | None = None, max_frames: int = 10000) -> int:
         """Process every frame waiting in the receive queue (lockstep mode).
