@@ -20,7 +20,7 @@ can_bridge:
     bus_state_poll_interval: 0.1  # s
     send_timeout: 1.0e-2          # s, per bus.send call
     raw_log_file: ''              # .asc or .blf raw frame log; empty = off
-    send_on_command: true         # also send a frame when a command arrives (timer: the rest)
+    send_on_command: false        # true: also a frame when a command arrives (docs/can.md)
     receive_buffer: 33554432      # bytes: SO_RCVBUF of the bus socket; 0 = the OS default
     reconnect:
       initial_backoff: 5.0e-2     # s after the immediate first attempt; doubled per failure

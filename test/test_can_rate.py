@@ -17,8 +17,9 @@
 Counts and correctness only, never timing: a 10,000-frame burst of garbage on python-can's
 in-process ``virtual`` bus is counted completely by the core (every rejected frame counted,
 no valid frame lost), in lockstep (simulated clock: the loop is back within a bound of ticks)
-and with the real receive thread; command frames are sent when a command arrives
-(``send_on_command``) without doubling the timer's frames, and every safety rule still holds;
+and with the real receive thread; with ``send_on_command`` (off by default) command frames
+are sent when a command arrives without doubling the timer's frames, and every safety rule
+still holds;
 the receive buffer of a bus socket is set and the kernel's drop counter read (a plain UDP
 socket on 127.0.0.1: no datagram leaves the machine). The rates and CPU are measured by
 ``tools/can_bridge_load.py``, which prints numbers.
@@ -220,6 +221,7 @@ def test_burst_of_10000_garbage_frames_threaded_every_frame_counted():
 # -- command frames on the command's arrival ------------------------------------------------------
 
 def _lockstep(ch: str, **changes):
+    changes.setdefault('send_on_command', True)
     clock = SimClock()
     bridge = BridgeCore(bridge_params(ch, **changes), clock=clock, threaded_rx=False)
     bridge.configure()
@@ -351,7 +353,7 @@ def test_send_on_command_false_leaves_sending_to_the_timer():
 
 def test_a_command_sends_nothing_while_inactive_and_neutral_during_sensor_loss():
     ch = channel('safe')
-    params = bridge_params(ch)
+    params = bridge_params(ch, send_on_command=True)
     plant = BenchPlant(BenchParams())
     emu = RigEmulator.from_params(plant, params)
     bridge = BridgeCore(params, clock=lambda: emu.time, threaded_rx=False)
@@ -467,9 +469,9 @@ def test_bridge_reports_its_socket_and_kernel_drops_in_the_diagnostics():
         bridge.stop()
 
 
-def test_defaults_ask_for_a_burst_sized_buffer_and_event_driven_commands():
+def test_defaults_ask_for_a_burst_sized_buffer_and_the_timer_sends():
     params = BridgeParams()
     assert params.receive_buffer >= 16 * 1024 * 1024
-    assert params.send_on_command
+    assert not params.send_on_command           # measured: the timer kept the rate better
     assert load_bridge_params() == params
     assert set(AXES) == set(CMD)

@@ -363,10 +363,7 @@ def test_valve_cmd_reaches_the_bus_only_while_active(ros, tmp_path):
         frames = drain(rx)
         comp = command_values(codec, frames, 'compression')
         trac = command_values(codec, frames, 'traction')
-        # a frame per axis and tick, or on a command's arrival (send_on_command): the axes'
-        # counts differ by the few frames a late tick left to a command
-        assert min(len(comp), len(trac)) >= 10
-        assert abs(len(comp) - len(trac)) <= max(2, len(trac) // 10), (len(comp), len(trac))
+        assert len(comp) == len(trac) >= 10            # one frame per axis and tick
         # before the first command arrived the tick sends neutral; then the command
         commanded = comp[comp.index(next(v for v in comp if v)):]
         assert all(v == pytest.approx(0.5, abs=PWM_LSB) for v in commanded), comp

@@ -162,7 +162,7 @@ class Proc:
         return code
 
 
-def write_config(work: Path, executor: str) -> Path:
+def write_config(work: Path, executor: str, bridge: dict[str, Any] | None = None) -> Path:
     """Copy config/ to ``work``/config with the loop at RATE over udp_multicast.
 
     The config/ of the hydroservo_ros that Python imports, so that ``PYTHONPATH=OTHER_TREE``
@@ -179,7 +179,8 @@ def write_config(work: Path, executor: str) -> Path:
         doc[section]['ros__parameters'].update(values)
         path.write_text(yaml.safe_dump(doc, sort_keys=False))
     edit('can_bridge.yaml', 'can_bridge', interface='udp_multicast', channel=GROUP,
-         command_rate_hz=RATE, executor=executor, dbc_file=str(config / 'bench.dbc'))
+         command_rate_hz=RATE, executor=executor, dbc_file=str(config / 'bench.dbc'),
+         **(bridge or {}))
     edit('reference.yaml', 'reference', rate=RATE, executor=executor)
     edit('smc_controller.yaml', 'smc_controller', control_period=1.0 / RATE,
          executor=executor)
@@ -327,7 +328,10 @@ def measure(args: argparse.Namespace) -> dict[str, Any]:
     env.pop('ROS_LOCALHOST_ONLY', None)
     os.environ.update(env)
     work = Path(tempfile.mkdtemp(prefix='can_bridge_load_'))
-    config = write_config(work, args.executor)
+    import yaml
+    config = write_config(work, args.executor, {
+        key: yaml.safe_load(value) for key, value in
+        (item.split('=', 1) for item in args.bridge_param)})
     py = sys.executable
     stop_file = work / 'stop'
     procs: dict[str, Proc] = {}
@@ -479,6 +483,9 @@ def main(argv: list[str] | None = None) -> int:
                              '(default: %(default)s)')
     parser.add_argument('--executor', choices=('events', 'single'), default='events',
                         help='executor of the nodes (default: %(default)s)')
+    parser.add_argument('--bridge-param', action='append', default=[], metavar='KEY=VALUE',
+                        help='set a can_bridge parameter (YAML value), e.g. '
+                             'send_on_command=false; repeatable')
     parser.add_argument('--keep', action='store_true', help='keep the logs (prints where)')
     parser.add_argument('--inside', action='store_true', help=argparse.SUPPRESS)
     parser.add_argument('--listen', nargs=2, help=argparse.SUPPRESS)

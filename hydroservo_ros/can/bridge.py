@@ -25,10 +25,22 @@ on_activate               :meth:`~BridgeCore.activate` (start forwarding valve c
 on_deactivate             :meth:`~BridgeCore.deactivate` (send neutral, stop forwarding)
 on_cleanup                :meth:`~BridgeCore.cleanup` (send neutral, close the bus)
 on_shutdown               :meth:`~BridgeCore.stop` (send neutral, close the bus, final)
-timer at command_rate_hz  :meth:`~BridgeCore.tick` (watchdog, one command frame per axis,
-                          bus supervision and reconnects); call it from configure on
-valve_cmd subscription    :meth:`~BridgeCore.set_command`
+timer at command_rate_hz  :meth:`~BridgeCore.tick` (watchdog, the command frames no command
+                          sent this period, bus supervision and reconnects); call it from
+                          configure on
+valve_cmd subscription    :meth:`~BridgeCore.set_command` (sends the axis' frame at once
+                          with ``send_on_command``, see below)
 ========================  ==================================================================
+
+Command frames with ``send_on_command`` (off by default): a command goes on the bus when it
+arrives, unless the axis' last frame is younger than :data:`ON_COMMAND_MIN_GAP` periods
+(faster commands are coalesced) or, sent by the tick, younger than
+:data:`ON_COMMAND_AFTER_TICK`; the tick sends for every axis whose last command frame is
+older than :data:`TICK_SKIP_AFTER_COMMAND` periods or does not carry the latest command, so
+commands at the rate give one frame per period each, and an axis without commands gets one
+per tick. Receive: the bus socket gets a ``receive_buffer`` byte kernel buffer
+(:mod:`hydroservo_ros.can.sockets`) so that a burst of 10,000 frames waits in the kernel
+instead of being dropped there; the kernel's drops are counted as ``kernel_drops``.
 
 Measurements reach the node through the ``on_measurement(axis, AxisMeasurement)`` hook,
 called when the frame carrying the axis position arrives (the other quantities are the latest
@@ -193,10 +205,12 @@ class BridgeParams:
                                 low=0.0, high=1.0)
     raw_log_file: str = param('', '-', 'assumed', 'raw frame log (.asc or .blf, can.Logger); '
                               'empty = off')
-    send_on_command: bool = param(True, '-', 'measured (issue 15)', 'send the command frame '
+    send_on_command: bool = param(False, '-', 'measured (issue 15, docs/can.md): the timer '
+                                  'alone kept the rate better', 'also send the command frame '
                                   'of an axis when its command arrives (at most one per 0.9 '
-                                  'period); the timer sends the frames no command did, the '
-                                  'watchdog and neutral as before; false: the timer only')
+                                  'period; lower latency, the rate follows the commands); the '
+                                  'timer sends the frames no command did, watchdog and neutral '
+                                  'as before; false: the timer only')
     receive_buffer: int = param(33554432, 'byte', 'measured (issue 15: a 10,000-frame burst '
                                 'needs about 13 MB on udp_multicast)',
                                 'kernel receive buffer of the bus socket (SO_RCVBUF; beyond '
