@@ -65,10 +65,11 @@ Threads and timing
     thread: rclpy's logging is thread-safe). Its header stamp is its receive
     instant, carried from the bridge's steady clock onto the node's ROS clock. The bridge
     clock is a steady clock (``ClockType.STEADY_TIME``): the watchdog and ages do not jump
-    with the wall clock. A valve command goes on the bus when it arrives
-    (``send_on_command``, in ``BridgeCore.set_command``); the same timer sends the frames
-    no command did (an axis without a controller, a late command) and is the watchdog: a
-    command older than ``command_timeout`` (or none) is sent as neutral. The sample queue
+    with the wall clock. Valve commands are sent by the same timer, the latest value per
+    axis once per period; one older than ``command_timeout`` (or none) is sent as neutral.
+    With ``send_on_command`` (off by default) a command also goes on the bus when it
+    arrives (in ``BridgeCore.set_command``) and the timer sends only the frames no command
+    did, staying the watchdog. The sample queue
     holds 4 s (:data:`QUEUE_LENGTH`), the bus socket a 32 MiB kernel buffer
     (``receive_buffer``), and the process's GIL switch interval is 0.2 ms
     (:data:`SWITCH_INTERVAL`): docs/can.md, "Rate and bursts".
