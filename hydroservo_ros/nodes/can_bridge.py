@@ -67,6 +67,12 @@ Threads and timing
     clock is a steady clock (``ClockType.STEADY_TIME``): the watchdog and ages do not jump
     with the wall clock. Valve commands are sent by the same timer, the latest value per
     axis once per period; one older than ``command_timeout`` (or none) is sent as neutral.
+    With ``send_on_command`` (off by default) a command also goes on the bus when it
+    arrives (in ``BridgeCore.set_command``) and the timer sends only the frames no command
+    did, staying the watchdog. The sample queue
+    holds 4 s (:data:`QUEUE_LENGTH`), the bus socket a 32 MiB kernel buffer
+    (``receive_buffer``), and the process's GIL switch interval is 0.2 ms
+    (:data:`SWITCH_INTERVAL`): docs/can.md, "Rate and bursts".
 
 Valve command age
     /<axis>/valve_cmd is a sensor_msgs/JointState whose stamp echoes the stamp of the sensor
@@ -111,8 +117,14 @@ from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackRet
 NODE_NAME = 'can_bridge'
 #: Period of the /diagnostics status [s] (diagnostic_msgs convention).
 DIAGNOSTICS_PERIOD = 1.0
-#: Samples buffered between the receive thread and the tick timer (about 30 periods per axis).
-QUEUE_LENGTH = 64
+#: Samples buffered between the receive thread and the tick timer: 4 s of both axes at 500 Hz,
+#: so that a stalled executor (100 ms stalls measured on 2 cores, issue 15) loses none.
+QUEUE_LENGTH = 4096
+#: GIL switch interval of the can_bridge process [s] (CPython's default: 5 ms). While the
+#: receive thread works off a burst of frames, the executor thread waits up to one switch
+#: interval for each GIL acquisition (the receive thread takes the GIL back after every
+#: recv); 5 ms per acquisition cost the 2 ms command frames tens of ms (issue 15).
+SWITCH_INTERVAL = 2.0e-4
 _LEVELS = {'OK': messages.OK, 'WARN': messages.WARN, 'ERROR': messages.ERROR}
 
 
@@ -479,9 +491,12 @@ def main(args: list[str] | None = None) -> int:
     the signal stops the executor, the ``shutdown`` transition sends the neutral frames and
     closes the bus while the context is valid, then rclpy shuts down.
 
+    The process's GIL switch interval is set to :data:`SWITCH_INTERVAL` first (see there).
+
     Returns:
         0 after a normal stop, 1 if the parameters are invalid.
     """
+    sys.setswitchinterval(min(sys.getswitchinterval(), SWITCH_INTERVAL))
     return run(lambda: CanBridgeNode(base_dir=params_file_dir(args)), NODE_NAME, args)
 
 
