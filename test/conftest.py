@@ -23,6 +23,7 @@ inherits it.
 Add new fixtures in their own clearly marked section below.
 """
 
+import contextlib
 import os
 import random
 import shutil
@@ -172,9 +173,9 @@ def _ip(*cmd: str) -> Any:
     return subprocess.run(list(cmd), capture_output=True, text=True, timeout=10.0)
 
 
-@pytest.fixture
-def netns() -> Iterator[str]:
-    """Yield the name of a new network namespace with multicast on loopback; deleted after."""
+@contextlib.contextmanager
+def _network_namespace() -> Iterator[str]:
+    """Make a network namespace with multicast on loopback; skip where that fails; delete it."""
     import subprocess
     import uuid
     pytest.importorskip('msgpack', reason='python-can[multicast] (msgpack) is not installed')
@@ -198,3 +199,17 @@ def netns() -> Iterator[str]:
         yield name
     finally:
         _ip('ip', 'netns', 'del', name)
+
+
+@pytest.fixture
+def netns() -> Iterator[str]:
+    """Yield the name of a new network namespace with multicast on loopback; deleted after."""
+    with _network_namespace() as name:
+        yield name
+
+
+@pytest.fixture(scope='module')
+def netns_module() -> Iterator[str]:
+    """Like ``netns``, one namespace for all the tests of a module (one graph, many checks)."""
+    with _network_namespace() as name:
+        yield name
