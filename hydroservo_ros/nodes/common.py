@@ -123,8 +123,11 @@ LATCHED_SUBSCRIBER_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                                     reliability=ReliabilityPolicy.RELIABLE,
                                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
-#: Largest time the executor loop blocks before it checks for a stop request [s].
-STOP_POLL_PERIOD = 0.1
+#: Largest time the executor loop blocks before it checks for a stop request [s]. Short: a
+#: SIGINT/SIGTERM of can_bridge must put its neutral frames on the bus within the command
+#: watchdog's bound (command_timeout + 2 periods = 54 ms); at 0.1 s they took 30-66 ms
+#: (test/test_can_fault_suite.py). The EventsExecutor returns only at the timeout.
+STOP_POLL_PERIOD = 0.02
 NS_PER_S = 1_000_000_000
 #: Node names of the nodes of this package (the YAML section names).
 PLANT_SIM = 'plant_sim'
