@@ -384,12 +384,20 @@ class Graph:
         ready = new.wait_for_output('publishes /compression/valve_cmd', timeout=60.0)
         self.fault('controller_killed', t_fault=t, t_clear=cleared, load=os.getloadavg(),
                    ready_log=ready, killed_ports=killed_ports)
-        self.recover('controller_killed', cleared, timeout=15.0)
-        # what to look at when the new controller gets no positions (Fast DDS SHM)
-        self.fault('controller_killed', position_subscribers=self._subscribers(
-            '/compression/position'), ports={
-                name: shm_ports(self.current(name).pid)
-                for name in ('smc_controller', 'can_bridge', 'reference')})
+        # What to look at when the new controller gets no positions (Fast DDS SHM): the
+        # ports each process has mapped, whenever they change, until control is back.
+        ports: list[Any] = []
+        start = time.time()
+        while time.time() - start < 15.0:
+            now = {name: shm_ports(self.current(name).pid)
+                   for name in ('smc_controller', 'can_bridge', 'reference')}
+            if not ports or ports[-1][1] != now:
+                ports.append((round(time.time() - start, 3), now))
+            if self.tail.controlling(start, 0.1):
+                break
+            self.spin(0.05)
+        self.fault('controller_killed', ports=ports, control_wait=time.time() - start,
+                   position_subscribers=self._subscribers('/compression/position'))
 
         # lifecycle deactivate for 0.5 s, then activate
         t = time.time()
