@@ -188,11 +188,17 @@ class Graph:
         self.diagnostics: list[Any] = []
 
     # -- processes ------------------------------------------------------------------------------
+    def record_pid(self, pid: int) -> None:
+        """Append a process group id to OUT_DIR/pids (the test kills what is left of them)."""
+        with open(self.out / 'pids', 'a', encoding='ascii') as pids:
+            pids.write(f'{pid}\n')
+
     def start(self, name: str, argv: list[str]) -> Any:
         """Start process ``name`` (a NodeProcess; its log under proc/)."""
         from ros_harness import NodeProcess
         proc = NodeProcess(argv, self.logs)
         proc.started_at = time.time()
+        self.record_pid(proc.pid)
         self.procs.setdefault(name, []).append(proc)
         return proc
 
@@ -329,6 +335,7 @@ class Graph:
             [sys.executable, __file__, 'listen', self.group, str(self.tail.path)],
             stdout=open(self.out / 'listener.log', 'w'), stderr=subprocess.STDOUT,
             start_new_session=True)
+        self.record_pid(listener.pid)
         self.start_rig()
         self.start_bridge()
         self.start_controller()
@@ -494,6 +501,10 @@ def main(argv: list[str]) -> int:
         return listen(group, path)
     out = Path(path)
     out.mkdir(parents=True, exist_ok=True)
+
+    def stop(signum: int, frame: Any) -> None:
+        raise SystemExit(f'stopped by signal {signum}')     # the graph's finally: shutdown
+    signal.signal(signal.SIGTERM, stop)
     Graph(group, out).run()
     return 0
 

@@ -54,6 +54,7 @@ import json
 import os
 from pathlib import Path
 import re
+import signal
 import subprocess
 import sys
 import time
@@ -208,18 +209,45 @@ def format_table(metrics: dict[str, dict[str, Any]]) -> str:
     return '\n'.join(rows)
 
 
+def _kill_leftovers(pids: Path, netns: str) -> None:
+    """SIGKILL the process groups the driver started that still run in namespace ``netns``."""
+    if not pids.exists():
+        return
+    try:
+        inode = os.stat(f'/run/netns/{netns}').st_ino
+    except OSError:
+        return
+    for line in pids.read_text().split():
+        try:
+            if os.stat(f'/proc/{line}/ns/net').st_ino == inode:
+                os.killpg(int(line), signal.SIGKILL)
+        except (OSError, ValueError):
+            pass
+
+
 @pytest.fixture(scope='module')
 def suite(netns_module: str, tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     """Run the graph and its faults once; return the result, the metrics and a report."""
     out = tmp_path_factory.mktemp('can_fault_suite')
     env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get('PYTHONPATH', ''))
     start = time.monotonic()
-    driver = subprocess.run(
+    driver = subprocess.Popen(
         ['ip', 'netns', 'exec', netns_module, sys.executable, str(TEST_DIR / 'can_fault_graph.py'),
-         'run', GROUP, str(out)], cwd=ROOT, env=env, capture_output=True, text=True,
-        timeout=300)
+         'run', GROUP, str(out)], cwd=ROOT, env=env, stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT, text=True, stdin=subprocess.DEVNULL)
+    try:
+        try:
+            output, _ = driver.communicate(timeout=240.0)
+        except subprocess.TimeoutExpired:
+            driver.terminate()                  # the driver stops its graph on SIGTERM
+            output, _ = driver.communicate(timeout=60.0)
+    finally:
+        if driver.poll() is None:
+            driver.kill()
+            driver.communicate(timeout=10.0)
+        _kill_leftovers(out / 'pids', netns_module)
     wall = time.monotonic() - start
-    assert driver.returncode == 0, driver.stdout[-3000:] + driver.stderr[-3000:]
+    assert driver.returncode == 0, output[-6000:]
     result = json.loads((out / 'result.json').read_text())
     frames = Frames(out / 'frames.txt')
     metrics = analyse(result, frames)
