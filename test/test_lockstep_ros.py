@@ -104,6 +104,11 @@ def _run(ros, tmp, procs):
     start('reference_traction', *ros_args(_reference_file(tmp, 'reference_traction'),
                                           axis='traction', **LOCKSTEP),
           '-r', '__node:=reference_traction', executable='reference')
+    # The plant holds sample 0 (published again every second) until the controllers answer:
+    # the controllers start once the probe has it and the recorder had time to match too
+    # (started together, a CI run's recorder missed the first 0.28 s).
+    assert ros.spin_until(lambda: all(positions.values()), 120.0), _logs(procs, 2000)
+    ros.spin_for(3.0)
     for axis, (executable, _) in LAWS.items():
         start(executable, *ros_args(CONFIG / f'{executable}.yaml', axis=axis, **LOCKSTEP))
     assert ros.spin_until(lambda: simulated() > 0.0, 180.0), _logs(procs, 2000)
