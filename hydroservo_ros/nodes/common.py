@@ -43,14 +43,15 @@ Shutdown
     ``SignalHandlerOptions.NO``: rclpy's own SIGINT/SIGTERM handler would ``rcl_shutdown``
     the context from its signal thread, after which the node could no longer publish its
     neutral valve command. Instead SIGINT and SIGTERM set a flag; the executor loop checks
-    it every 0.1 s at most, then the node's :meth:`BenchNode.on_shutdown` publishes its
-    final messages while the context is still valid, and only then are the node destroyed
-    and ``rclpy.try_shutdown()`` called. ``KeyboardInterrupt`` and
-    ``ExternalShutdownException`` are caught as in the Jazzy examples, so a node stopped
-    by ``ros2 launch`` exits with code 0. A lifecycle node (``rclpy.lifecycle.LifecycleNode``,
-    the can_bridge) gets the same path; its final work is its ``shutdown`` transition, taken
-    from whatever primary state it is in (its ``on_shutdown(state)`` callback sends the
-    neutral commands), unless it is finalized already.
+    it every 0.02 s at most (``STOP_POLL_PERIOD``), then the node's
+    :meth:`BenchNode.on_shutdown` publishes its final messages while the context is still
+    valid, and only then are the node destroyed and ``rclpy.try_shutdown()`` called.
+    ``KeyboardInterrupt`` and ``ExternalShutdownException`` are caught as in the Jazzy
+    examples, so a node stopped by ``ros2 launch`` exits with code 0. A lifecycle node
+    (``rclpy.lifecycle.LifecycleNode``, the can_bridge) gets the same path; its final work is
+    its ``shutdown`` transition, taken from whatever primary state it is in (its
+    ``on_shutdown(state)`` callback sends the neutral commands), unless it is finalized
+    already.
 
 Executor
     Every node has the read-only parameter ``executor``: ``events`` (default) spins
