@@ -22,7 +22,7 @@ are sent when a command arrives without doubling the timer's frames, and every s
 still holds;
 the receive buffer of a bus socket is set and the kernel's drop counter read (a plain UDP
 socket on 127.0.0.1: no datagram leaves the machine). The rates and CPU are measured by
-``tools/can_bridge_load.py``, which prints numbers.
+``bench --ros --rig`` (hydroservo_ros.experiment.rig_benchmark), which prints numbers.
 """
 
 from __future__ import annotations

@@ -43,6 +43,12 @@ recorded, ``max_abs_dx_m`` and ``max_abs_du`` (the bag's measured positions and 
 against :func:`~hydroservo_ros.experiment.runner.run_axis` of the same files, sample by
 sample) and the CPU per node over the run.
 
+``bench --ros --rig`` measures the rig path instead, over CAN in a private network
+namespace (:mod:`hydroservo_ros.experiment.rig_benchmark`: command frame rate and intervals
+from an independent bus listener, the bridge's counters and kernel drops, CPU per process,
+then a ``--burst`` of garbage frames); ``--duration`` is its window, the first of
+``--executors`` its nodes' executor.
+
 The graph is private: a random ROS_DOMAIN_ID (101-232), discovery on localhost only, Fast
 DDS over shared memory (unless FASTDDS_BUILTIN_TRANSPORTS is set). Needs rclpy in the
 interpreter's environment (the ``ros`` extra or a sourced Jazzy); this module itself does
@@ -82,6 +88,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--executors', default='events,single',
                         help='--ros: executors to run, comma separated, from events and '
                              'single (default: %(default)s)')
+    parser.add_argument('--rig', action='store_true',
+                        help='--ros: measure the rig path instead: rig emulator, can_bridge, '
+                             'smc_controller and reference over CAN (udp_multicast) in a '
+                             'private network namespace (needs root), then a burst of '
+                             'garbage frames (hydroservo_ros.experiment.rig_benchmark)')
+    parser.add_argument('--burst', type=int, default=10000, metavar='N',
+                        help='--ros --rig: garbage frames sent after the window, 0: none '
+                             '(default: %(default)s)')
     parser.add_argument('--clocks', default='realtime,lockstep',
                         help='--ros: clock modes to run, comma separated: realtime (once per '
                              'executor) and lockstep (/clock, events executor) '
@@ -406,6 +420,12 @@ def ros_benchmark(args: argparse.Namespace) -> dict[str, Any]:
 
 def run(args: argparse.Namespace) -> int:
     """Print the JSON of :func:`ros_benchmark`; exit code 2 when the graph did not start."""
+    if args.rig:
+        from hydroservo_ros.experiment import rig_benchmark
+        executor = next(e.strip() for e in args.executors.split(',') if e.strip())
+        return rig_benchmark.main(['--seconds', f'{args.duration:g}', '--burst',
+                                   str(args.burst), '--executor', executor]
+                                  + (['--keep'] if args.keep else []))
     try:
         print(json.dumps(ros_benchmark(args), indent=2))
     except RuntimeError as exc:

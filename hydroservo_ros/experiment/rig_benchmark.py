@@ -12,10 +12,11 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""Measure the can_bridge in the closed loop over CAN (issue 15 item 3): prints numbers.
+"""``bench --ros --rig``: can_bridge in the closed loop over CAN, measured (prints numbers).
 
-    .venv/bin/python tools/can_bridge_load.py        # as root: 14 s window, then the burst
-    .venv/bin/python tools/can_bridge_load.py --seconds 20 --burst 10000 --executor single
+    .venv/bin/python -m hydroservo_ros bench --ros --rig     # as root: 20 s, then the burst
+    .venv/bin/python -m hydroservo_ros bench --ros --rig --duration 14 --burst 10000 \
+        --executors single
 
 A benchmark, not a test. Needs root (``ip netns``) and python-can's multicast extra. In a
 private network namespace made here (loopback only, multicast on it, deleted at the end;
@@ -65,7 +66,7 @@ import time
 from typing import Any
 import uuid
 
-ROOT = Path(__file__).resolve().parents[1]
+MODULE = 'hydroservo_ros.experiment.rig_benchmark'   # run as python -m MODULE
 GROUP = '239.74.163.4'          # IPv4 administratively scoped group, inside the namespace only
 PORT = 43113                    # python-can udp_multicast's default port
 CLK_TCK = os.sysconf('SC_CLK_TCK')
@@ -232,23 +233,10 @@ def recovery(rows: list[Any], start: float, end: float, period: float, fid: int 
 
 
 def garbage(n: int) -> list[Any]:
-    """Return the burst: :func:`hydroservo_ros.can.emulator.garbage_frames` (seed 15).
-
-    From this tree's emulator module where the imported hydroservo_ros (another tree,
-    measured for comparison) has none.
-    """
+    """Return the burst: :func:`hydroservo_ros.can.emulator.garbage_frames` (seed 15)."""
     from hydroservo_ros.can.bridge import BridgeParams, resolve_config_file
     from hydroservo_ros.can.codec import FrameCodec, load_database
-    try:
-        from hydroservo_ros.can.emulator import garbage_frames
-    except ImportError:
-        import importlib.util
-        spec = importlib.util.spec_from_file_location(
-            '_emulator_here', ROOT / 'hydroservo_ros' / 'can' / 'emulator.py')
-        module = importlib.util.module_from_spec(spec)
-        sys.modules[spec.name] = module          # dataclasses look their module up there
-        spec.loader.exec_module(module)
-        garbage_frames = module.garbage_frames
+    from hydroservo_ros.can.emulator import garbage_frames
     params = BridgeParams()
     return garbage_frames(FrameCodec(load_database(resolve_config_file(params.dbc_file)),
                                      params.e2e), n)
@@ -338,8 +326,9 @@ def measure(args: argparse.Namespace) -> dict[str, Any]:
     diag = None
     result: dict[str, Any] = {}
     try:
-        procs['listener'] = Proc('listener', [py, __file__, '--listen', str(work / 'rows.json'),
-                                              str(stop_file)], work, env)
+        procs['listener'] = Proc('listener', [py, '-m', MODULE, '--listen',
+                                              str(work / 'rows.json'), str(stop_file)],
+                                 work, env)
         procs['rig_emulator'] = Proc('rig_emulator', [
             py, '-m', 'hydroservo_ros', 'rig-emulator', '--config',
             str(config / 'can_bridge.yaml'), '--interface', 'udp_multicast', '--channel',
@@ -465,7 +454,7 @@ def in_namespace(argv: list[str]) -> int:
         for cmd in (('link', 'set', 'lo', 'up'), ('link', 'set', 'lo', 'multicast', 'on'),
                     ('route', 'add', '224.0.0.0/4', 'dev', 'lo')):
             ip('netns', 'exec', name, 'ip', *cmd)
-        return subprocess.run(['ip', 'netns', 'exec', name, sys.executable, __file__,
+        return subprocess.run(['ip', 'netns', 'exec', name, sys.executable, '-m', MODULE,
                                '--inside', *argv]).returncode
     finally:
         subprocess.run(['ip', 'netns', 'del', name], capture_output=True, timeout=10)
