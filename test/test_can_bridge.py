@@ -24,50 +24,19 @@ import dataclasses
 import math
 import threading
 import time
-import uuid
 
 import can
 from can.interfaces.virtual import VirtualBus
+from can_checks import bridge_params, channel, CMD, drain, new_codec, peer
 from hydroservo_ros.can import emulator as emulator_cli
-from hydroservo_ros.can.bridge import (BridgeCore, BridgeError, BridgeParams, BridgeState,
-                                       load_bridge_params, open_bus, resolve_config_file)
-from hydroservo_ros.can.codec import FrameCodec, load_database
+from hydroservo_ros.can.bridge import BridgeCore, BridgeError, BridgeParams, BridgeState, open_bus
+from hydroservo_ros.can.codec import FrameCodec
 from hydroservo_ros.can.emulator import EmulatorParams, RigEmulator
 from hydroservo_ros.model.measurement import AXES, AxisMeasurement
 from hydroservo_ros.model.parameters import BenchParams
 from hydroservo_ros.model.plant import BenchPlant
 from hydroservo_ros.params import ParameterError
 import pytest
-
-CMD = {'compression': ('ValveCmdCompression', 'ValvePwmCompression'),
-       'traction': ('ValveCmdTraction', 'ValvePwmTraction')}
-
-
-def channel(tag: str) -> str:
-    return f'test-{tag}-{uuid.uuid4().hex[:8]}'
-
-
-def bridge_params(ch: str, **changes) -> BridgeParams:
-    return dataclasses.replace(load_bridge_params(), interface='virtual', channel=ch, **changes)
-
-
-def peer(ch: str) -> can.BusABC:
-    return can.Bus(interface='virtual', channel=ch, receive_own_messages=False,
-                   ignore_config=True)
-
-
-def new_codec() -> FrameCodec:
-    """Return a codec of its own (own counters), as the other node on the bus has."""
-    params = BridgeParams()
-    return FrameCodec(load_database(resolve_config_file(params.dbc_file)), params.e2e)
-
-
-def drain(bus: can.BusABC, timeout: float = 0.0) -> list[can.Message]:
-    out = []
-    while (msg := bus.recv(timeout=timeout)) is not None:
-        out.append(msg)
-        timeout = 0.0
-    return out
 
 
 def commands(codec: FrameCodec, frames: list[can.Message], axis: str) -> list[tuple[float, float]]:

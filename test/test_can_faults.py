@@ -29,43 +29,15 @@ import uuid
 
 import can
 from can.interfaces.virtual import VirtualBus
-from hydroservo_ros.can.bridge import (BridgeCore, BridgeParams, BridgeState, load_bridge_params,
-                                       open_bus, resolve_config_file)
-from hydroservo_ros.can.codec import E2EParams, FrameCodec, FrameStatus, load_database
+from can_checks import bridge_params, channel, CMD, drain, new_codec, peer
+from hydroservo_ros.can.bridge import BridgeCore, BridgeState, load_bridge_params, open_bus
+from hydroservo_ros.can.codec import E2EParams, FrameCodec, FrameStatus
 from hydroservo_ros.can.emulator import RigEmulator
 from hydroservo_ros.model.measurement import AXES
 from hydroservo_ros.model.parameters import BenchParams
 from hydroservo_ros.model.plant import BenchPlant
 from hydroservo_ros.params import ParameterError
 import pytest
-
-CMD = {'compression': ('ValveCmdCompression', 'ValvePwmCompression'),
-       'traction': ('ValveCmdTraction', 'ValvePwmTraction')}
-
-
-def channel(tag: str) -> str:
-    return f'test-{tag}-{uuid.uuid4().hex[:8]}'
-
-
-def bridge_params(ch: str, **changes) -> BridgeParams:
-    return dataclasses.replace(load_bridge_params(), interface='virtual', channel=ch, **changes)
-
-
-def peer(ch: str, **kwargs) -> can.BusABC:
-    return can.Bus(interface='virtual', channel=ch, receive_own_messages=False,
-                   ignore_config=True, **kwargs)
-
-
-def new_codec(e2e: E2EParams | None = None) -> FrameCodec:
-    params = BridgeParams()
-    return FrameCodec(load_database(resolve_config_file(params.dbc_file)), e2e or params.e2e)
-
-
-def drain(bus: can.BusABC) -> list[can.Message]:
-    out = []
-    while (msg := bus.recv(timeout=0.0)) is not None:
-        out.append(msg)
-    return out
 
 
 def command_values(codec: FrameCodec, frames: list[can.Message], axis: str) -> list[float]:

@@ -31,12 +31,11 @@ import dataclasses
 import os
 import socket
 import time
-import uuid
 
 import can
-from hydroservo_ros.can.bridge import (BridgeCore, BridgeParams, load_bridge_params,
-                                       resolve_config_file)
-from hydroservo_ros.can.codec import FrameCodec, load_database
+from can_checks import bridge_params, channel, CMD, drain, new_codec, peer
+from hydroservo_ros.can.bridge import BridgeCore, BridgeParams, load_bridge_params
+from hydroservo_ros.can.codec import FrameCodec
 from hydroservo_ros.can.emulator import garbage_frames, RigEmulator
 from hydroservo_ros.can.sockets import set_receive_buffer, socket_drops
 from hydroservo_ros.model.measurement import AXES
@@ -44,35 +43,9 @@ from hydroservo_ros.model.parameters import BenchParams
 from hydroservo_ros.model.plant import BenchPlant
 import pytest
 
+
 BURST = 10000
 REJECTED = ('unknown_id', 'bad_dlc', 'bad_checksum')
-CMD = {'compression': ('ValveCmdCompression', 'ValvePwmCompression'),
-       'traction': ('ValveCmdTraction', 'ValvePwmTraction')}
-
-
-def channel(tag: str) -> str:
-    return f'test-{tag}-{uuid.uuid4().hex[:8]}'
-
-
-def bridge_params(ch: str, **changes) -> BridgeParams:
-    return dataclasses.replace(load_bridge_params(), interface='virtual', channel=ch, **changes)
-
-
-def peer(ch: str) -> can.BusABC:
-    return can.Bus(interface='virtual', channel=ch, receive_own_messages=False,
-                   ignore_config=True)
-
-
-def new_codec() -> FrameCodec:
-    params = BridgeParams()
-    return FrameCodec(load_database(resolve_config_file(params.dbc_file)), params.e2e)
-
-
-def drain(bus: can.BusABC) -> list[can.Message]:
-    out = []
-    while (msg := bus.recv(timeout=0.0)) is not None:
-        out.append(msg)
-    return out
 
 
 def values(codec: FrameCodec, frames: list[can.Message], axis: str) -> list[float]:

@@ -56,7 +56,6 @@ import os
 from pathlib import Path
 import random
 import shutil
-import signal
 import socket
 import subprocess
 import sys
@@ -66,10 +65,11 @@ import time
 from typing import Any
 import uuid
 
+from hydroservo_ros.experiment.ros_benchmark import Process
+
 MODULE = 'hydroservo_ros.experiment.rig_benchmark'   # run as python -m MODULE
 GROUP = '239.74.163.4'          # IPv4 administratively scoped group, inside the namespace only
 PORT = 43113                    # python-can udp_multicast's default port
-CLK_TCK = os.sysconf('SC_CLK_TCK')
 COMMAND_IDS = {0x100: 'ValveCmdCompression', 0x101: 'ValveCmdTraction'}
 RATE = 500.0                    # Hz: emulator sensor frames, control rate, command rate
 
@@ -106,24 +106,11 @@ def _set_rcvbuf(fd: int, size: int) -> int:
 
 # -- helpers --------------------------------------------------------------------------------
 
-class Proc:
-    """One child process with its log file."""
+class Proc(Process):
+    """One child process with its log file (``work/<name>.log``), its udp drops."""
 
     def __init__(self, name: str, argv: list[str], work: Path, env: dict[str, str]) -> None:
-        self.name = name
-        self.log = work / f'{name}.log'
-        self._file = open(self.log, 'wb')
-        self.proc = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=self._file,
-                                     stderr=subprocess.STDOUT, env=env, cwd=work,
-                                     start_new_session=True)
-
-    def output(self) -> str:
-        return self.log.read_text(errors='replace')
-
-    def cpu_s(self) -> float:
-        """User + system CPU time [s] of the process and its threads (Linux /proc)."""
-        fields = Path(f'/proc/{self.proc.pid}/stat').read_text().rsplit(')', 1)[1].split()
-        return (int(fields[11]) + int(fields[12])) / CLK_TCK
+        super().__init__(name, argv, work / f'{name}.log', env, cwd=work)
 
     def udp_drops(self) -> int | None:
         """Kernel drops of the process' udp sockets on PORT (sum; None if it has none)."""
@@ -152,15 +139,7 @@ class Proc:
             time.sleep(0.1)
 
     def stop(self, timeout: float = 20.0) -> int:
-        if self.proc.poll() is None:
-            os.killpg(self.proc.pid, signal.SIGINT)
-        try:
-            code = self.proc.wait(timeout=timeout)
-        except subprocess.TimeoutExpired:
-            os.killpg(self.proc.pid, signal.SIGKILL)
-            code = self.proc.wait()
-        self._file.close()
-        return code
+        return super().stop(timeout)
 
 
 def write_config(work: Path, executor: str, bridge: dict[str, Any] | None = None) -> Path:

@@ -121,17 +121,25 @@ def _env() -> dict[str, str]:
     return env
 
 
-class _Process:
-    """One node process with its log file."""
+class Process:
+    """One child process in a session of its own, with its log file.
 
-    def __init__(self, name: str, args: list[str], log: Path, env: dict[str, str]) -> None:
+    Args:
+        name: Its name in the figures.
+        argv: The command.
+        log: The log file (stdout and stderr).
+        env: Its environment.
+        cwd: Its working directory (None: this one).
+    """
+
+    def __init__(self, name: str, argv: list[str], log: Path, env: dict[str, str],
+                 cwd: Path | None = None) -> None:
         self.name = name
         self.log = log
         self._file = open(log, 'wb')
-        self.proc = subprocess.Popen(
-            [sys.executable, '-m', f'hydroservo_ros.nodes.{MODULES[name]}', *args],
-            stdin=subprocess.DEVNULL, stdout=self._file, stderr=subprocess.STDOUT, env=env,
-            start_new_session=True)
+        self.proc = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=self._file,
+                                     stderr=subprocess.STDOUT, env=env, cwd=cwd,
+                                     start_new_session=True)
 
     def output(self) -> str:
         return self.log.read_text(errors='replace')
@@ -142,18 +150,23 @@ class _Process:
         return (int(fields[11]) + int(fields[12])) / CLK_TCK
 
     def stop(self, timeout: float = 30.0) -> int:
-        if self.proc.poll() is None:
-            os.killpg(self.proc.pid, signal.SIGINT)
-        try:
-            code = self.proc.wait(timeout=timeout)
-        except subprocess.TimeoutExpired:
-            os.killpg(self.proc.pid, signal.SIGKILL)
-            code = self.proc.wait()
+        code = stop_group(self.proc, timeout)
         self._file.close()
         return code
 
 
-def _wait_for(proc: _Process, text: str, timeout: float) -> None:
+def stop_group(proc: subprocess.Popen, timeout: float) -> int:
+    """SIGINT the process group of ``proc`` (SIGKILL after ``timeout`` s); its exit code."""
+    if proc.poll() is None:
+        os.killpg(proc.pid, signal.SIGINT)
+    try:
+        return proc.wait(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        return proc.wait()
+
+
+def _wait_for(proc: Process, text: str, timeout: float) -> None:
     end = time.monotonic() + timeout
     while text not in proc.output():
         if proc.proc.poll() is not None or time.monotonic() > end:
@@ -177,7 +190,7 @@ def run_graph(config: Path, controller: str, executor: str, duration: float,
     files = {'recorder': ['recorder.yaml'], 'plant_sim': ['bench.yaml', 'plant_sim.yaml'],
              node: [f'{node}.yaml'], 'reference': ['reference.yaml']}
 
-    def start(name: str, *extra: str) -> _Process:
+    def start(name: str, *extra: str) -> Process:
         args = ['--ros-args']
         for f in files[name]:
             args += ['--params-file', str(config / f)]
@@ -189,9 +202,10 @@ def run_graph(config: Path, controller: str, executor: str, duration: float,
             if name == 'plant_sim':
                 args += ['-p', 'lockstep_axes:=compression', '-p',
                          f'lockstep_end_time:={float(duration + 1.0)!r}']
-        return _Process(name, args, work / f'{name}.log', env)
+        return Process(name, [sys.executable, '-m', f'hydroservo_ros.nodes.{MODULES[name]}',
+                              *args], work / f'{name}.log', env)
 
-    procs: dict[str, _Process] = {}
+    procs: dict[str, Process] = {}
     try:
         procs['recorder'] = start('recorder', '-p', f'output:={bag}')
         _wait_for(procs['recorder'], 'recording', 120.0)
