@@ -79,21 +79,6 @@ def bag_rows(bag: Path, topic: str, stamped: bool = True) -> list[tuple[int, int
     return out
 
 
-def recorded_commands(bag: Path, axis: str) -> tuple[np.ndarray, np.ndarray]:
-    """Return (stamps [ns], values) of the valve commands of ``axis`` as recorded in ``bag``."""
-    from hydroservo_ros import messages, topics
-    from rosbags.highlevel import AnyReader
-    from rosbags.typesys import get_typestore, Stores
-    pairs = []
-    with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
-        conns = [c for c in reader.connections if c.topic == topics.valve_cmd(axis)]
-        for conn, _, raw in reader.messages(connections=conns):
-            pairs.append(messages.read_valve_command(reader.deserialize(raw, conn.msgtype),
-                                                     axis))
-    return (np.array([p[0] for p in pairs], dtype=np.int64),
-            np.array([p[1] for p in pairs], dtype=float))
-
-
 def loop_interruptions(bag: Path, axis: str, start_ns: int, end_ns: int, log: str,
                        stale_timeout: float) -> list[str]:
     """Return what interrupted the recorded loop of ``axis`` in [start_ns, end_ns] (wall clock).

@@ -67,7 +67,7 @@ pytest.importorskip('launch_ros', reason='needs launch_ros (../shared/ros2-jazzy
 import time  # noqa: E402, I100
 
 from launch_runs import (CATALOG, check_clean_exits, compare_with_lockstep,  # noqa: E402
-                         LaunchRun, recorded_commands, write_config)
+                         LaunchRun, write_config)
 
 RATE = 50.0             # Hz: plant samples, control period 1 / RATE
 REFERENCE_RATE = 100.0  # Hz
@@ -165,6 +165,7 @@ def test_sim_launch_clock_lockstep_equals_the_in_process_run(ros_package, ros2_c
     from hydroservo_ros.control.registry import make_controller
     from hydroservo_ros.experiment.bag import read_bag
     from hydroservo_ros.experiment.profiles import ProfileParams
+    from hydroservo_ros.experiment.ros_benchmark import recorded_commands
     from hydroservo_ros.experiment.runner import run_axis
     from hydroservo_ros.model.parameters import load_bench
     from hydroservo_ros.params import from_mapping, read_ros_params

@@ -36,10 +36,10 @@ from hydroservo_ros import messages, topics
 from hydroservo_ros.control.registry import make_controller
 from hydroservo_ros.experiment.bag import read_bag
 from hydroservo_ros.experiment.profiles import ProfileParams
+from hydroservo_ros.experiment.ros_benchmark import recorded_commands
 from hydroservo_ros.experiment.runner import run_axis
 from hydroservo_ros.model.parameters import load_bench
 from hydroservo_ros.params import from_mapping, read_ros_params
-from launch_runs import recorded_commands
 from node_checks import CONFIG, ros_args
 import numpy as np
 import pytest

@@ -350,6 +350,21 @@ def tracking(bag: Path, config: Path, controller: str, axis: str, period: float,
             'lockstep_max_abs_error_mm': offline * 1e3, 'ratio_to_lockstep': graph / offline}
 
 
+def recorded_commands(bag: Path, axis: str) -> tuple[np.ndarray, np.ndarray]:
+    """Return (stamps [ns], values) of the valve commands of ``axis`` as recorded."""
+    from hydroservo_ros import messages
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import get_typestore, Stores
+    pairs = []
+    with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
+        conns = [c for c in reader.connections if c.topic == topics.valve_cmd(axis)]
+        for conn, _, raw in reader.messages(connections=conns):
+            pairs.append(messages.read_valve_command(reader.deserialize(raw, conn.msgtype),
+                                                     axis))
+    return (np.array([p[0] for p in pairs], dtype=np.int64),
+            np.array([p[1] for p in pairs], dtype=float))
+
+
 def lockstep_figures(bag: Path, config: Path, controller: str, axis: str, period: float,
                      plant_log: str) -> dict[str, Any]:
     """Speed of a lockstep run (plant_sim's end-of-run line) and its bag against offline."""
@@ -370,15 +385,20 @@ def lockstep_figures(bag: Path, config: Path, controller: str, axis: str, period
                           config / f'{controller}_controller.yaml', period)
     offline = run_axis(bench, axis, law, profile, (int(k.max()) + 1) * period, period)
     # The rows of the samples the graph simulated (after its end, nobody advanced it).
-    rows = k <= (int(round(float(end.group(1)) / period)) if end else int(k.max()))
+    last = int(round(float(end.group(1)) / period)) if end else int(k.max())
+    rows = k <= last
     dx = np.abs(rec.measurement[rows, 0] - offline.measurement[k[rows], 0])
-    # The last sample's command: the controllers' final neutral carries its stamp too.
-    answered = rows & (k < int(k[rows].max()))
-    du = np.abs(rec.command[answered] - offline.command[k[answered]])
+    # The commands at their own stamps (a lagging recorder may lose one; a row then holds
+    # the one before), but the last sample's: the final neutral carries its stamp too.
+    stamps, values = recorded_commands(bag, axis)
+    j = np.rint(stamps / (period * NS)).astype(int)
+    answered = (j >= 0) & (j < last)
+    du = np.abs(values[answered] - offline.command[j[answered]])
     return {'simulated_s': float(end.group(1)) if end else None,
             'wall_s': float(end.group(2)) if end else None,
             'real_time_factor': float(end.group(1)) / float(end.group(2)) if end else None,
-            'samples_recorded': int(rows.sum()), 'samples_simulated': int(k[rows].max()) + 1,
+            'samples_recorded': int(rows.sum()), 'samples_simulated': last + 1,
+            'commands_recorded': int(answered.sum()),
             'max_abs_dx_m': float(dx.max()), 'max_abs_du': float(du.max())}
 
 
