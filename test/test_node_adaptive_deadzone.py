@@ -76,6 +76,11 @@ def test_estimates_on_diagnostics_follow_a_load_that_does_not_move(ros, name):
     assert pos <= 0.5                         # projection bound deadzone_max
     assert pos <= node._last_command + 1e-9   # towards the command, never beyond it
     if name == 'smc_controller':              # (33) on the estimate: ks follows it
+        # No sample from now on, so the estimates stand still; the next report is of them
+        # (the last one may be older than a sample the same spin handled: once 0.07439
+        # reported against 0.07536 in use).
+        count = len(diags)
+        assert ros.spin_until(lambda: len(diags) > count, timeout=5.0)
         gains = [float(d['values']['switching_gain']) for d in diagnostics_levels(diags)
                  if d['name'].endswith('dead zone')]
         assert gains[-1] == pytest.approx(node.controller.switching_gain(), rel=1e-5)
