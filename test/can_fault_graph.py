@@ -476,7 +476,7 @@ class Graph:
             try:
                 proc.proc.wait(timeout=20.0)
             except subprocess.TimeoutExpired:
-                proc.kill()
+                proc.dump_and_kill()
         if self.ros is not None:
             self.ros.close()
         listener.send_signal(signal.SIGTERM)

@@ -38,6 +38,7 @@ _TEST_DIR = os.path.dirname(os.path.abspath(__file__))
 if _TEST_DIR not in sys.path:
     sys.path.insert(0, _TEST_DIR)  # makes the test helpers (ros_harness, ...) importable
 
+
 # --- DDS: this machine only, shared memory only (set before rclpy loads) ------------------------
 os.environ['FASTDDS_BUILTIN_TRANSPORTS'] = 'SHM'
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
@@ -52,10 +53,29 @@ if 'rclpy' in sys.modules:  # pragma: no cover - a plugin imported it before the
     raise RuntimeError('rclpy was imported before test/conftest.py set the DDS environment')
 
 
+def pytest_addoption(parser: pytest.Parser) -> None:
+    """Add ``--slow``: also run the tests marked slow (CI and the README's test command do)."""
+    parser.addoption('--slow', action='store_true', default=False,
+                     help='also run the tests marked slow (process graphs, numerical reference '
+                          'runs; about 3/4 of the time); without it they are deselected')
+
+
 def pytest_configure(config: pytest.Config) -> None:
-    """Register the marks of the ament lint tests (ament_lint_auto's names)."""
+    """Register the marks: ament_lint_auto's names and ``slow``."""
     for mark in ('linter', 'flake8', 'pep257', 'copyright'):
         config.addinivalue_line('markers', f'{mark}: ament {mark} test')
+    config.addinivalue_line('markers', 'slow: a test of 3 s or more (process graphs, reference '
+                                       'runs); deselected unless --slow is given')
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Deselect the tests marked slow unless ``--slow`` (or ``-m`` naming them) is given."""
+    if config.getoption('--slow') or 'slow' in (config.getoption('-m') or ''):
+        return
+    slow = [item for item in items if item.get_closest_marker('slow')]
+    if slow:
+        config.hook.pytest_deselected(items=slow)
+        items[:] = [item for item in items if not item.get_closest_marker('slow')]
 
 
 def pytest_runtest_logstart(nodeid: str, location: Any) -> None:

@@ -268,6 +268,7 @@ class NodeProcess:
         self._log = open(self.log_path, 'wb')
         full_env = dict(os.environ)
         full_env['PYTHONUNBUFFERED'] = '1'
+        full_env['PYTHONFAULTHANDLER'] = '1'    # SIGABRT dumps every thread (dump_and_kill)
         full_env['RCUTILS_COLORIZED_OUTPUT'] = '0'
         full_env.update(env or {})
         self.proc = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=self._log,
@@ -314,8 +315,22 @@ class NodeProcess:
         try:
             return self.proc.wait(timeout=timeout)
         except subprocess.TimeoutExpired:
-            self.kill()
+            self.dump_and_kill()
             return -9
+
+    def dump_and_kill(self) -> None:
+        """Kill a process that did not stop, after its Python stacks went to its log.
+
+        SIGABRT makes faulthandler (PYTHONFAULTHANDLER, set for every process started here)
+        print the traceback of each thread, which shows where a shutdown hung.
+        """
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGABRT)
+            try:
+                self.proc.wait(timeout=3.0)
+            except subprocess.TimeoutExpired:
+                pass
+        self.kill()
 
     def kill(self) -> None:
         """SIGKILL the whole process group and reap the process."""

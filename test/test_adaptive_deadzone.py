@@ -39,6 +39,7 @@ def bench_with_deadzone(pos, neg):
                                                                       valve=valve))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize('true_pos, true_neg', [(0.23, -0.25), (0.27, -0.20)])
 @pytest.mark.parametrize('start', ['below', 'above'])
 def test_estimate_converges_to_the_bench_dead_zone_from_both_sides(true_pos, true_neg, start):
@@ -88,6 +89,7 @@ def test_adaptive_parameters_validated_and_reset_semantics():
         learned, rel=1e-5)
 
 
+@pytest.mark.slow
 def test_super_twisting_meets_all_three_columns_where_the_paper_laws_do_not():
     # docs/robustness.md on 16 variants of the default uncertainty set: smc_st beats every
     # row of the table at once (sine worst max |e| <= 3.2 mm, step worst steady |e| <= 0.3 mm,

@@ -535,6 +535,7 @@ def test_report_on_rig_bag(tmp_path, capsys):
     assert 'missing' in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_write_outputs(tmp_path):
     rec = make_record()
     paths = write_outputs(rec, tmp_path / 'out', storage='sqlite3', t_start=0.5)

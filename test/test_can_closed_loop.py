@@ -51,6 +51,8 @@ from hydroservo_ros.model.plant import BenchPlant
 import numpy as np
 import pytest
 
+pytestmark = pytest.mark.slow
+
 AXIS = 'compression'
 OTHER = 'traction'
 DURATION = 20.0

@@ -28,6 +28,10 @@ bridge recognises its own command frames by content (``own_echo``), so none may 
 
 The rig process starts with SIGINT ignored, as a background job of a non-interactive shell
 does; it must still stop on SIGINT (its own handler) with its summary and exit code 0.
+
+The can_bridge node stopped by SIGINT and SIGTERM with the rig behind it (neutral frames, exit
+code 0, no traceback, "finalized: neutral sent, bus closed") is the fault suite's
+(test_can_fault_suite.py: bridge_sigterm, bridge_sigint), measured there by the listener.
 """
 
 import json
@@ -38,6 +42,9 @@ import subprocess
 import sys
 
 import pytest
+
+
+pytestmark = pytest.mark.slow
 
 ROOT = Path(__file__).resolve().parents[1]
 GROUP = '239.74.163.2'          # IPv4 administratively scoped group, inside the namespace only
@@ -126,94 +133,3 @@ def test_rig_emulator_and_bridge_in_two_processes_over_udp_multicast(netns):
                + rejected.get('rejected_counter_repeated', 0)
                + rejected.get('rejected_counter_resync', 0))
     assert rejected.get('rejected', 0) == counter <= 10, rig_counts
-
-
-# The can_bridge node process with the rig emulator behind it, stopped by a signal while
-# sensor samples flow (the case that gave rc 1 and "RCLError: ... publisher's context is
-# invalid" from _publish_samples on SIGTERM). DDS does not cross network namespaces, so the
-# ROS side of the test (a RosGraph probe that drives the node) runs inside the namespace too.
-NODE_SCRIPT = r"""
-import json, signal, sys, time
-from pathlib import Path
-sys.path.insert(0, sys.argv[1])                  # the test helpers
-from hydroservo_ros import topics
-from node_checks import LifecycleClient, valve_command
-from ros_harness import NodeProcess, RosGraph
-from sensor_msgs.msg import JointState
-params, signum, log_dir = sys.argv[2], getattr(signal, sys.argv[3]), Path(sys.argv[4])
-ros = RosGraph()
-node = NodeProcess(['can_bridge', '--ros-args', '--params-file', params], log_dir)
-out = {}
-try:
-    lc = LifecycleClient(ros, '/can_bridge', timeout=60.0)
-    out['configured'] = lc.change('configure') and lc.change('activate')
-    position = ros.collect(topics.position('compression'), JointState)
-    cmd = ros.publisher(topics.valve_cmd('compression'), JointState)
-    ros.wait_for_subscribers(topics.valve_cmd('compression'), timeout=30.0)
-    out['samples_flowing'] = ros.spin_until(lambda: len(position) > 50, timeout=30.0)
-    end = time.monotonic() + 1.0
-    while time.monotonic() < end:
-        cmd.publish(valve_command('compression', 0.3, time.time_ns()))
-        ros.spin_for(0.002)
-    node.send_signal(signum)
-    end = time.monotonic() + 30.0
-    while node.proc.poll() is None and time.monotonic() < end:   # commands and samples go on
-        cmd.publish(valve_command('compression', 0.3, time.time_ns()))
-        ros.spin_for(0.002)
-    out['rc'] = node.proc.wait(timeout=15.0)
-    out['samples'] = len(position)
-finally:
-    out['output'] = node.output()
-    node.close()
-    ros.close()
-print(json.dumps(out), flush=True)
-"""
-
-
-@pytest.mark.parametrize('signame', ['SIGINT', 'SIGTERM'])
-def test_can_bridge_node_with_the_rig_stops_on_signal_with_neutral_frames(netns, tmp_path,
-                                                                          signame):
-    import can
-    import yaml
-    from hydroservo_ros.can.bridge import BridgeParams
-    from hydroservo_ros.can.codec import FrameCodec, load_database
-    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get('PYTHONPATH', ''))
-    doc = yaml.safe_load((ROOT / 'config' / 'can_bridge.yaml').read_text())
-    raw = tmp_path / 'frames.asc'
-    # long command and sensor timeouts: the last neutral frame can only come from the
-    # shutdown path (not from the watchdog, nor from a sensor loss when the rig stalls)
-    doc['can_bridge']['ros__parameters'].update(
-        interface='udp_multicast', channel=GROUP, command_timeout=1.0, sensor_timeout=1.0,
-        raw_log_file=str(raw),
-        dbc_file=str(ROOT / 'config' / 'bench.dbc'))
-    params = tmp_path / 'can_bridge.yaml'
-    params.write_text(yaml.safe_dump({'can_bridge': doc['can_bridge']}))
-    rig = subprocess.Popen(
-        _in_netns(netns, '-m', 'hydroservo_ros', 'rig-emulator', '--interface',
-                  'udp_multicast', '--channel', GROUP, '--duration', '120'),
-        cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-        preexec_fn=_background_job)
-    try:
-        driver = subprocess.run(
-            _in_netns(netns, '-c', NODE_SCRIPT, str(ROOT / 'test'), str(params), signame,
-                      str(tmp_path / 'proc')),
-            cwd=ROOT, env=env, capture_output=True, text=True, timeout=240)
-        rig.send_signal(signal.SIGTERM)
-        rig.communicate(timeout=15)
-    finally:
-        if rig.poll() is None:
-            rig.kill()
-            rig.communicate(timeout=5)
-    assert driver.returncode == 0, driver.stderr
-    result = json.loads(driver.stdout.strip().splitlines()[-1])
-    out = result['output']
-    assert result['configured'] and result['samples_flowing'], out
-    assert result['rc'] == 0, out
-    for bad in ('Traceback', 'RCLError', 'context is invalid'):
-        assert bad not in out, out
-    assert 'finalized: neutral sent, bus closed' in out, out
-    codec = FrameCodec(load_database(ROOT / 'config' / 'bench.dbc'), BridgeParams().e2e)
-    fid = codec.frame_id('ValveCmdCompression')
-    values = [codec.decode(m, check_counter=False).signals['ValvePwmCompression']
-              for m in can.ASCReader(str(raw)) if m.arbitration_id == fid and not m.is_rx]
-    assert values[-1] == 0.0 and values[-2] == pytest.approx(0.3, abs=1e-4), values[-5:]

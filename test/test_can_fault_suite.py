@@ -97,6 +97,8 @@ _READY = re.compile(r'^\[INFO\] \[(\d+\.\d+)\] \[smc_controller\]: .* publishes 
 sys.path.insert(0, str(TEST_DIR))
 from can_fault_graph import CMD_COMPRESSION, SENSOR_COMPRESSION  # noqa: E402, I100
 
+pytestmark = pytest.mark.slow
+
 
 class Frames:
     """The listener's frames: compression commands (time, value, counter), sensor times."""
@@ -366,7 +368,8 @@ def test_exit_codes_and_logs(suite):
     assert faults['bridge_sigterm']['bridge_up'], suite['report']
     for proc in result['processes']:
         log = Path(proc['log']).read_text(errors='replace')
-        assert 'Traceback' not in log, (proc['log'], log[-3000:])
+        for bad in ('Traceback', 'RCLError', 'context is invalid'):
+            assert bad not in log, (proc['log'], log[-3000:])
         if proc['stopped_at_end'] or proc['name'] == 'can_bridge':
             assert proc['rc'] == 0, (proc, log[-3000:])
         if proc['name'] == 'can_bridge':

@@ -118,6 +118,7 @@ def test_markdown_and_json_tables(results):
     assert len(doc['runs']) == 12
 
 
+@pytest.mark.slow
 def test_cli_writes_results(tmp_path, capsys):
     parser = argparse.ArgumentParser()
     compare.add_arguments(parser)

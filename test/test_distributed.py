@@ -214,6 +214,7 @@ def test_bad_cluster_option(text, tmp_path, capsys):
     assert 'expected local:N' in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_default_sweep_needs_no_dask(tmp_path):
     # The local compiled batch with dask made unimportable; --cluster then says what to do.
     import subprocess

@@ -113,6 +113,7 @@ def test_excitation_crosses_the_dead_zone_both_ways(bags):
     assert min(entries.values()) >= 2, entries
 
 
+@pytest.mark.slow
 def test_recovers_the_rig_and_reproduces_a_held_out_bag(bags):
     fit, held_out = recording(bags['fit']), recording(bags['validate'])
     result = identify(BenchParams(), AXIS, [fit])

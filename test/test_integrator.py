@@ -32,7 +32,8 @@ from hydroservo_ros.model.valve import clip_command, opening
 import numpy as np
 from numpy.testing import assert_allclose
 import pytest
-from reference_solutions import radau_zoh
+from reference_solutions import (radau_zoh, stored_inputs, stored_radau_zoh, TABLE,
+                                 violent_commands)
 
 BENCH = BenchParams()
 
@@ -46,13 +47,23 @@ def _replay(plant, commands, period):
 
 
 def test_20s_recorded_input_matches_radau():
-    """A 20 s closed-loop sine run, its valve input replayed at 10 ms, against Radau 1e-9."""
-    record = run_axis(BENCH, 'compression', Proportional(ProportionalParams(kp=30.0)),
-                      ProfileParams(kind='sine'), 20.0)
-    commands = record.command[::10]
-    assert np.abs(commands).max() > 0.5  # the valve really opens
+    """A 20 s closed-loop sine run, its valve input replayed at 10 ms, against Radau 1e-9.
+
+    The input is the table's (recorded once, test/reference_solutions.py) where the table
+    fits the bench, else a new run's; Radau's solution comes from the table only for exactly
+    that input, plant and initial state.
+    """
     plant = AxisPlant(BENCH, 'compression')
-    reference = radau_zoh(plant.params, plant.initial_state, commands, 0.01)
+    stored = stored_inputs('recorded_sine')
+    if stored is not None and np.array_equal(stored['p'], plant.params):
+        commands = stored['commands']
+    else:
+        record = run_axis(BENCH, 'compression', Proportional(ProportionalParams(kp=30.0)),
+                          ProfileParams(kind='sine'), 20.0)
+        commands = np.asarray(record.command[::10], dtype=float)
+    assert commands.size == 2000 and np.abs(commands).max() > 0.5  # the valve really opens
+    reference = stored_radau_zoh('recorded_sine', plant.params, plant.initial_state, commands,
+                                 0.01)
     ours = _replay(plant, commands, 0.01)
     assert np.abs(ours[:, 0] - reference[:, 0]).max() < 1e-6
     assert np.abs(ours[:, 2:] - reference[:, 2:]).max() < 100.0
@@ -65,10 +76,10 @@ def test_violent_input_matches_radau(axis):
     Cavitated chambers refilling are the hardest states (beta_eff turns steeply near zero
     pressure); the bound here is looser than for the recorded run: 2 kPa, 0.02 % of supply.
     """
-    rng = np.random.default_rng(3)
-    commands = np.repeat(rng.choice([-1.0, 1.0, 0.0, 0.5, -0.6], size=40), 25)
+    commands = violent_commands()
     plant = AxisPlant(BENCH, axis)
-    reference = radau_zoh(plant.params, plant.initial_state, commands, 1e-3)
+    reference = stored_radau_zoh(f'violent_{axis}', plant.params, plant.initial_state,
+                                 commands, 1e-3)
     ours = _replay(plant, commands, 1e-3)
     assert reference[:, 2:].min() < 0.2 * plant.params[L.P_TANK]  # it does cavitate
     assert np.abs(ours[:, 0] - reference[:, 0]).max() < 1e-6
@@ -169,3 +180,15 @@ def test_pure_python_fallback_gives_the_same_results():
     assert runs['0']['compiled'] and not runs['1']['compiled']
     assert_allclose(runs['1']['state'], runs['0']['state'], rtol=1e-12, atol=1e-9)
     assert_allclose(runs['1']['command'], runs['0']['command'], rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize('name', ['recorded_sine', 'violent_compression', 'violent_traction'])
+def test_reference_table_is_radau_of_its_inputs(name):
+    """The table's first 40 segments of each entry, solved again with Radau, agree."""
+    stored = stored_inputs(name)
+    assert stored is not None, f'{TABLE} lacks {name}: python test/reference_solutions.py'
+    with np.load(TABLE) as table:
+        states = table[f'{name}.states']
+    again = radau_zoh(stored['p'], stored['state0'], stored['commands'][:40],
+                      float(stored['period']))
+    assert_allclose(again, states[:40], rtol=1e-9, atol=1e-6)

@@ -55,6 +55,8 @@ from launch_runs import (CATALOG, check_clean_exits, compare_with_lockstep,  # n
                          LaunchRun, write_config)
 import yaml  # noqa: E402
 
+pytestmark = pytest.mark.slow
+
 GROUP = '239.74.163.3'      # IPv4 administratively scoped group, inside the namespace only
 RATE = 50.0                 # Hz: emulator sensor frames, control period 1 / RATE
 COMMAND_RATE = 100.0        # Hz: the bridge's tick (sensor publishing, command frames)

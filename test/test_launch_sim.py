@@ -14,8 +14,9 @@
 
 """Real ROS 2 Jazzy: sim.launch.py in closed loop, recorded, compared with the lockstep run.
 
-For each controller (linear, smc with its default variant sigmoid), each on one axis,
-``ros2 launch hydroservo_ros sim.launch.py controller:=C axis:=A profile:=hold record:=true``
+For the linear controller on the compression axis (smc drives both axes in the ``axis:=both``
+test), ``ros2 launch hydroservo_ros sim.launch.py controller:=C axis:=A profile:=hold
+record:=true``
 runs as a real process (the package found through the ``ros_package`` fixture), with the
 parameter set of :func:`launch_runs.write_config` (``config_dir:=``): the bench at 50 Hz.
 Once control runs, ``ros2 param set /reference profile.kind sine`` starts the sine (see
@@ -69,6 +70,8 @@ import time  # noqa: E402, I100
 from launch_runs import (CATALOG, check_clean_exits, compare_with_lockstep,  # noqa: E402
                          LaunchRun, write_config)
 
+pytestmark = pytest.mark.slow
+
 RATE = 50.0             # Hz: plant samples, control period 1 / RATE
 REFERENCE_RATE = 100.0  # Hz
 STALE_TIMEOUT = 0.2     # s, 10 periods: a short stall of the loaded machine is no fault
@@ -79,9 +82,11 @@ MAX_RATIO = (1 / 2, 2.0, 7.0)
 RMS_RATIO = (1 / 2, 2.0, 5.0)
 
 
-# Each controller and each axis once (the four pairs cost 74 s of CI; the lockstep tests
-# check both laws on both axes exactly: test_lockstep_ros.py).
-@pytest.mark.parametrize('controller, axis', [('linear', 'compression'), ('smc', 'traction')])
+# One pair (each pair costs about 20 s of CI). The sliding-mode law on both axes through
+# the launch file is test_sim_launch_drives_both_axes; its real-time tracking against the
+# lockstep run is test_node_sim_loop.py (held_loop); the lockstep tests check both laws on
+# both axes exactly (test_lockstep_ros.py, and the clock:=lockstep test below).
+@pytest.mark.parametrize('controller, axis', [('linear', 'compression')])
 def test_sim_launch_tracks_like_lockstep(ros_package, ros2_cli, processes, tmp_path,
                                          controller, axis):
     config = write_config(tmp_path / 'config', RATE, REFERENCE_RATE, STALE_TIMEOUT,
@@ -177,7 +182,7 @@ def test_sim_launch_clock_lockstep_equals_the_in_process_run(ros_package, ros2_c
         'record': 'true', 'recorder': 'node', 'bag': str(bag), 'config_dir': str(CONFIG)})
     run.wait_for('lockstep on /clock, waiting for the commands of compression', timeout=240.0)
     run.wait_for('[linear_controller]: linear controller on axis compression', timeout=240.0)
-    time.sleep(10.0)
+    time.sleep(6.0)
     code = run.stop()
     output = run.output()
     assert code == 0, f'ros2 launch exited with {code}\n{output[-4000:]}'
@@ -185,7 +190,7 @@ def test_sim_launch_clock_lockstep_equals_the_in_process_run(ros_package, ros2_c
     rec = read_bag(bag).axes['compression']
     period = 1e-3
     k = np.rint(np.asarray(rec.t) / period).astype(int)
-    assert k[-1] * period >= 2.0, f'only {k[-1] * period:.2f} s simulated in 10 s'
+    assert k[-1] * period >= 1.5, f'only {k[-1] * period:.2f} s simulated in 6 s'
     # From the first recorded sample on (the recorder may start after the plant), in order;
     # its best-effort readers may lose a sample when it lags.
     assert (np.diff(k) > 0).all() and k.size >= 0.9 * (k[-1] - k[0] + 1), (k.size, k[:3])

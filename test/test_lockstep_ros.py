@@ -45,6 +45,8 @@ import numpy as np
 import pytest
 import yaml
 
+pytestmark = pytest.mark.slow
+
 pytest.importorskip('rclpy')
 
 DURATION = 10.0      # s of simulated time compared

@@ -58,6 +58,7 @@ def start(ros, name, **params):
     return node, rig
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize('name', NODES)
 def test_estimates_on_diagnostics_follow_a_load_that_does_not_move(ros, name):
     # The reference is above the position and the load stays put (the rig's position is

@@ -600,6 +600,7 @@ def test_emulator_frames_become_sensor_topics_with_values_and_units(ros, tmp_pat
         emu.close()
 
 
+@pytest.mark.slow
 def test_diagnostics_report_the_health_of_a_running_rig(ros, tmp_path):
     """Rig emulator in real time (its own thread), the default threaded receive."""
     ch = channel('diag-rt')
@@ -731,6 +732,7 @@ def test_threaded_receive_hands_samples_to_the_executor(ros, tmp_path):
 
 # -- the process: SIGINT and SIGTERM --------------------------------------------------------------
 
+@pytest.mark.slow
 @pytest.mark.parametrize('executor, spun', [('events', 'EventsExecutor'),
                                             ('single', 'SingleThreadedExecutor')])
 @pytest.mark.parametrize('signum', [signal.SIGINT, signal.SIGTERM])

@@ -53,6 +53,7 @@ def check_clean_exit(proc, code, executor):
     return out
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize('executor', EXECUTORS)
 @pytest.mark.parametrize('signum', [signal.SIGINT, signal.SIGTERM])
 def test_plant_sim_process_stops_on_signal_with_its_final_report(ros, processes, signum,

@@ -195,6 +195,7 @@ def test_stale_timeout_update_reschedules_the_watchdog(ros):
 
 
 # -- logging of the neutral reasons ------------------------------------------------------------
+@pytest.mark.slow
 def test_alternating_reasons_are_each_logged_once(ros):
     # The traction axis without a traction reference, position samples with gaps longer
     # than stale_timeout: each sample says "reference stale", the watchdog between samples
@@ -231,6 +232,7 @@ def test_reasons_are_logged_again_after_a_recovery(ros, tmp_path):
 
 
 # -- the console script as a real process --------------------------------------------------------
+@pytest.mark.slow
 @pytest.mark.parametrize('signum', [signal.SIGINT, signal.SIGTERM])
 def test_signal_stops_the_process_with_a_final_neutral_command(ros, processes, tmp_path,
                                                                signum):

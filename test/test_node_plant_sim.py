@@ -125,6 +125,7 @@ def test_topics_types_and_qos_match_the_table(ros):
                     subscribes={topics.valve_cmd(axis) for axis in AXES})
 
 
+@pytest.mark.slow
 def test_publishes_every_sensor_on_the_clock_time_line(ros, processes):
     from geometry_msgs.msg import WrenchStamped
     from sensor_msgs.msg import FluidPressure
@@ -153,6 +154,7 @@ def test_publishes_every_sensor_on_the_clock_time_line(ros, processes):
     assert float(sim['values']['simulated_time_s']) > 1.0
 
 
+@pytest.mark.slow
 def test_command_moves_the_axis_like_the_core_plant(ros, processes):
     positions = _positions(ros)
     diagnostics = collect_diagnostics(ros)
@@ -203,6 +205,7 @@ def _diagnostics_triples(diagnostics):
     return out
 
 
+@pytest.mark.slow
 def test_a_command_is_as_old_as_the_sample_it_answers(ros, processes):
     """Commands queued behind a stalled controller are stale on arrival (issue 15 item 1)."""
     positions = _positions(ros)
@@ -291,6 +294,7 @@ def test_lockstep_advances_one_sample_per_answer_and_waits_bounded(ros):
                                                             rel=1e-12, abs=1e-15)
 
 
+@pytest.mark.slow
 def test_stale_and_nan_commands_mean_neutral(ros, processes):
     positions = _positions(ros)
     diagnostics = collect_diagnostics(ros)

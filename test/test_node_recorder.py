@@ -119,6 +119,7 @@ def test_topics_types_and_qos_match_the_table(ros, tmp_path):
     node.close()
 
 
+@pytest.mark.slow
 def test_records_a_bag_that_the_report_reads(ros, tmp_path):
     node = _node(ros, tmp_path)
     _publish_config(ros, CONTROLLER_CONFIG)
@@ -189,6 +190,7 @@ def test_invalid_updates_are_refused(ros, tmp_path):
     node.close()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize('signum', [signal.SIGINT, signal.SIGTERM])
 def test_signal_closes_the_bag_cleanly(ros, processes, tmp_path, signum):
     bag = tmp_path / 'bag'

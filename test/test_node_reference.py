@@ -124,6 +124,7 @@ def test_topics_types_and_qos_match_the_table(ros):
                     subscribes={topics.position('traction')})
 
 
+@pytest.mark.slow
 def test_profile_time_starts_with_the_first_position_then_follows_the_profile(ros, processes):
     proc, references, diagnostics = _process(ros, processes)
     ros.spin_for(1.5)
@@ -150,6 +151,7 @@ def test_profile_time_starts_with_the_first_position_then_follows_the_profile(ro
     assert diagnostics_levels(diagnostics)[-1]['level'] == 0
 
 
+@pytest.mark.slow
 def test_clamped_to_the_stroke(ros, processes):
     proc, references, diagnostics = _process(ros, processes)
     _plant_runs(ros)
@@ -169,6 +171,7 @@ def test_clamped_to_the_stroke(ros, processes):
     assert int(status['values']['clamped_samples']) > 0
 
 
+@pytest.mark.slow
 def test_profile_switch_at_run_time_restarts_it(ros, processes):
     proc, references, _ = _process(ros, processes)
     _plant_runs(ros)

@@ -16,7 +16,7 @@
 
 Two runs serve the tests of the module: the four console scripts run as processes (the
 recorder first, then the plant and the sliding-mode controller, the reference last, so the
-profile starts with the loop closed) for ``DURATION`` seconds of the profile plus a margin,
+profile starts with the loop closed) for a few seconds of the profile,
 while the test's probe, a plain rclpy subscriber (``qos_profile_sensor_data``,
 SingleThreadedExecutor), takes the position topics alongside the recorder. Then SIGINT stops
 them, the recorder last. ``loop`` runs the shipped parameter files (1 kHz); ``held_loop`` the
@@ -60,11 +60,15 @@ from node_checks import CONFIG, ros_args
 import numpy as np
 import pytest
 
+pytestmark = pytest.mark.slow
+
 pytest.importorskip('rclpy')
 
 AXIS = 'compression'
 CONTROLLER = 'smc_ff_sigmoid'   # the catalog name of smc_controller.yaml (variant sigmoid)
-DURATION = 10.0                 # s of the moving profile compared with the lockstep run
+DURATION = 5.0                  # s of the sine compared with the lockstep run: one period
+#: s the 1 kHz loop runs (its checks: clean exits, the recorder kept what reached it)
+LOOP_SECONDS = 4.0
 RATIO = 2.0
 #: Upper bound of graph / lockstep max |e| where something stopped the loop in the window for
 #: longer than the stale timeout (the launch test's bound for a starved graph).
@@ -141,7 +145,7 @@ def _loop(tmp, config, rate, seconds):
 @pytest.fixture(scope='module')
 def loop(tmp_path_factory):
     """Run the loop as shipped: every node with its parameter file, at the bench's 1 kHz."""
-    yield from _closed_loop(tmp_path_factory.mktemp('sim_loop'), CONFIG, 1000.0, DURATION + 2.0)
+    yield from _closed_loop(tmp_path_factory.mktemp('sim_loop'), CONFIG, 1000.0, LOOP_SECONDS)
 
 
 @pytest.fixture(scope='module')

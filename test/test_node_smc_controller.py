@@ -312,6 +312,7 @@ def test_exception_in_a_callback_publishes_neutral_and_propagates(ros, monkeypat
 
 
 # -- the console script as a real process --------------------------------------------------------
+@pytest.mark.slow
 @pytest.mark.parametrize('executor, spun', [('events', 'EventsExecutor'),
                                             ('single', 'SingleThreadedExecutor')])
 @pytest.mark.parametrize('signum', [signal.SIGINT, signal.SIGTERM])

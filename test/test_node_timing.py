@@ -82,6 +82,7 @@ def test_timing_parameters_are_validated(ros, tmp_path):
     assert node._timing.limits.max_interval == pytest.approx(4.0 * node._options.control_period)
 
 
+@pytest.mark.slow
 def test_an_overloaded_graph_never_drives_the_load_into_an_end_stop(ros, processes):
     from sensor_msgs.msg import JointState
     positions = ros.collect(topics.position(AXIS), JointState)

@@ -26,6 +26,7 @@ import pytest
 
 @pytest.mark.linter
 @pytest.mark.pep257
+@pytest.mark.slow
 @pytest.mark.skipif(find_spec('ament_pep257') is None,
                     reason='ament_pep257 is not installed')
 def test_pep257():

@@ -92,6 +92,7 @@ def test_readme_cli_lines_parse(argv):
     parser.parse_args(argv[1:])
 
 
+@pytest.mark.slow
 def test_readme_step_experiment_runs_as_written(tmp_path):
     """The README's short experiment (10 s, both axes) runs and writes its outputs."""
     (argv,) = [a for a in README_CLI if a[:1] == ['experiment'] and '--out' in a

@@ -27,6 +27,8 @@ import sys
 
 import pytest
 
+pytestmark = pytest.mark.slow
+
 pytest.importorskip('rclpy', reason='needs real rclpy (ros-jazzy-rclpy)')
 
 BURST = 2000

@@ -26,6 +26,8 @@ from hydroservo_ros.experiment.runner import run_experiment
 from hydroservo_ros.model.parameters import load_bench
 import pytest
 
+pytestmark = pytest.mark.slow
+
 PERIOD = 1e-3
 
 

@@ -53,6 +53,8 @@ import pytest
 from ros_harness import NodeProcess, run_ros2
 import yaml
 
+pytestmark = pytest.mark.slow
+
 pytest.importorskip('rclpy')
 
 PACKAGE = 'hydroservo_ros'

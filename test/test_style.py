@@ -23,6 +23,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 
+@pytest.mark.slow
 def test_flake8_clean():
     pytest.importorskip('flake8')
     result = subprocess.run(
