@@ -92,8 +92,10 @@ def run(args: argparse.Namespace) -> int:
         return 2
     metrics = json.loads(paths['metrics'].read_text())
     where = 'both axes' if len(axes) > 1 else f'the {axes[0]} axis'
+    # three significant digits below 1 s: a short run takes milliseconds
+    took = f'{simulated:.3g}' if simulated < 1.0 else f'{simulated:.2f}'
     print(f'{args.controller} on {profile.kind}: {args.duration:g} s of {where} '
-          f'simulated in {simulated:.3f} s ({args.duration * len(axes) / simulated:.0f}x real '
+          f'simulated in {took} s ({args.duration * len(axes) / simulated:.0f}x real '
           f'time, start-up excluded); kernels {"compiled" if compiling else "loaded"} in '
           f'{t1 - t0:.2f} s')
     print(format_table(metrics['metrics']))
