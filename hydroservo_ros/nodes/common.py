@@ -39,7 +39,9 @@ QoS (the table of :mod:`hydroservo_ros.topics`)
     keep the last 100, one per publishing node.
 
 Shutdown
-    :func:`run` is the ``main()`` of every node. ``rclpy.init`` is called with
+    :func:`run` is the ``main()`` of every node; :func:`run_nodes` is the same for several
+    nodes in one process on one executor (the composed graph,
+    :mod:`hydroservo_ros.nodes.sim_graph`). ``rclpy.init`` is called with
     ``SignalHandlerOptions.NO``: rclpy's own SIGINT/SIGTERM handler would ``rcl_shutdown``
     the context from its signal thread, after which the node could no longer publish its
     neutral valve command. Instead SIGINT and SIGTERM set a flag; the executor loop checks
@@ -57,11 +59,12 @@ Executor
     Every node has the read-only parameter ``executor``: ``events`` (default) spins
     ``rclpy.experimental.EventsExecutor``, which at 1 kHz costs about a quarter of the CPU of
     the ``SingleThreadedExecutor`` (``single``); an rclpy without it falls back to
-    ``single``. The executor is shut down, and lets go of the node, before the final work:
-    an EventsExecutor that still holds the node when the context is shut down crashes the
-    process at exit. The EventsExecutor of rclpy 7.1.6 fails (``SystemError: null argument
-    to internal routine``) on subscription callbacks that take ``(msg, MessageInfo)``: the
-    nodes' callbacks take the message only.
+    ``single``. The nodes of one process share one executor, so they must ask for the same
+    (a start-up error names them otherwise). The executor is shut down, and lets go of the
+    nodes, before the final work: an EventsExecutor that still holds a node when the context
+    is shut down crashes the process at exit. The EventsExecutor of rclpy 7.1.6 fails
+    (``SystemError: null argument to internal routine``) on subscription callbacks that take
+    ``(msg, MessageInfo)``: the nodes' callbacks take the message only.
 
 Logging
     :class:`RosLogHandler` forwards Python ``logging`` records to a node's ROS logger, so a
@@ -647,6 +650,20 @@ def executor_kind(node: Node) -> str:
     return SpinOptions.executor
 
 
+def common_executor_kind(nodes: Sequence[Node]) -> str:
+    """Return the one executor all ``nodes`` ask for (:func:`executor_kind`).
+
+    Raises:
+        ParameterError: the nodes ask for different executors (one process spins one).
+    """
+    kinds = {node.get_name(): executor_kind(node) for node in nodes}
+    if len(set(kinds.values())) > 1:
+        asked = ', '.join(f'{name}: {kind}' for name, kind in kinds.items())
+        raise ParameterError(f'parameter executor differs between the nodes of one process '
+                             f'({asked}); they share one executor: give them the same')
+    return next(iter(kinds.values()), SpinOptions.executor)
+
+
 def make_executor(kind: str, context: Any) -> Executor:
     """Return a new executor of ``kind`` ('events' or 'single') for ``context``.
 
@@ -658,36 +675,109 @@ def make_executor(kind: str, context: Any) -> Executor:
     return SingleThreadedExecutor(context=context)
 
 
-def spin_until_stopped(node: Node, stop: threading.Event, kind: str | None = None) -> None:
-    """Spin ``node`` until ``stop`` is set or the context is shut down.
+def spin_until_stopped(nodes: Node | Sequence[Node], stop: threading.Event,
+                       kind: str | None = None) -> None:
+    """Spin ``nodes`` on one executor until ``stop`` is set or the context is shut down.
 
     Both executors return from ``spin_once(timeout)`` after one callback or the timeout, so
-    the stop flag is seen within :data:`STOP_POLL_PERIOD`. The executor lets go of the node
+    the stop flag is seen within :data:`STOP_POLL_PERIOD`. The executor lets go of the nodes
     and is shut down before anything else happens: an EventsExecutor that still holds a
     node when the context is shut down crashes the process at exit (SIGSEGV).
 
     Args:
-        node: The node.
+        nodes: The node, or the nodes of one process (one context).
         stop: Set by the signal handler.
-        kind: 'events' or 'single'; None for the node's ``executor`` parameter.
+        kind: 'events' or 'single'; None for the nodes' ``executor`` parameter (all alike,
+            :func:`common_executor_kind`).
     """
-    kind = executor_kind(node) if kind is None else kind
-    executor = make_executor(kind, node.context)
+    nodes = [nodes] if isinstance(nodes, Node) else list(nodes)
+    kind = common_executor_kind(nodes) if kind is None else kind
+    context = nodes[0].context
+    executor = make_executor(kind, context)
+    logger = nodes[0].get_logger()
     if kind == 'events' and EventsExecutor is None:
-        node.get_logger().warning('executor events: this rclpy has no EventsExecutor; '
-                                  'spinning the SingleThreadedExecutor')
-    node.get_logger().info(f'executor {kind}: spinning {type(executor).__name__}')
-    executor.add_node(node)
+        logger.warning('executor events: this rclpy has no EventsExecutor; '
+                       'spinning the SingleThreadedExecutor')
+    names = '' if len(nodes) == 1 else ' with ' + ', '.join(n.get_name() for n in nodes)
+    logger.info(f'executor {kind}: spinning {type(executor).__name__}{names}')
+    added: list[Node] = []
     try:
-        while node.context.ok() and not stop.is_set():
+        for node in nodes:
+            executor.add_node(node)
+            added.append(node)
+        while context.ok() and not stop.is_set():
             executor.spin_until_future_complete(Future(), timeout_sec=STOP_POLL_PERIOD)
     finally:
-        executor.remove_node(node)
+        for node in added:
+            executor.remove_node(node)
         executor.shutdown(timeout_sec=0.0)
+
+
+#: A node of a process: (its name for the start-up error, a callable that builds it).
+NodeFactory = tuple[str, Callable[[], Node]]
+
+
+def run_nodes(factories: Sequence[NodeFactory], args: list[str] | None = None,
+              executor: str | None = None) -> int:
+    """Run several nodes in one process on ONE executor, as the process's ``main()``.
+
+    Composition as rclpy's examples do it (``examples_rclpy_executors/composed.py``): every
+    node is built in one context and added to one executor. The shutdown is that of one node
+    (module docstring, Shutdown): SIGINT/SIGTERM set a flag, the executor lets go of the
+    nodes and is shut down, then every node's final work runs while the context is still
+    valid (in the order of ``factories``), then the nodes are destroyed and the context is
+    shut down.
+
+    Args:
+        factories: (name, factory) per node, built in this order after ``rclpy.init``; a
+            factory returns a :class:`BenchNode` or a ``LifecycleNode`` (its final work is its
+            shutdown transition, see :func:`final_work`). A node's own command line (its
+            parameters, name) goes in as ``cli_args`` of the factory.
+        args: Command-line arguments (``--ros-args ...``: global, they reach every node);
+            None for ``sys.argv``.
+        executor: 'events' or 'single'; None for the nodes' ``executor`` parameter, which
+            must then be the same for all (:func:`common_executor_kind`).
+
+    Returns:
+        Exit code: 0 after a normal stop, 1 if the parameters of a node were invalid (logged
+        in one line by the name of that node; the nodes built before it are shut down).
+    """
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = _StopFlag()
+    stop.install()
+    nodes: list[Node] = []
+    code = 0
+    name = factories[0][0] if factories else 'main'
+    try:
+        for name, factory in factories:
+            nodes.append(factory())
+        spin_until_stopped(nodes, stop.event, executor)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ParameterError as exc:
+        get_logger(name).fatal(f'invalid parameters: {exc}')
+        code = 1
+    finally:
+        for node in nodes:
+            try:
+                final_work(node)
+            except Exception as exc:  # noqa: BLE001 - report, then still shut down
+                node.get_logger().error(f'shutdown work failed: {exc!r}')
+        for node in nodes:
+            node.destroy_node()
+        rclpy.try_shutdown()
+        # As the process's main (args None: console script, ros2 run, launch) only the exit
+        # follows, which takes seconds in Fast DDS' atexit teardown on a loaded machine. Python's
+        # default SIGINT handler would turn the second Ctrl-C (the terminal's and launch's
+        # SIGINT) into a KeyboardInterrupt traceback at interpreter exit, or exit code -2.
+        stop.restore(exiting=args is None)
+    return code
 
 
 def run(factory: Callable[[], BenchNode], name: str, args: list[str] | None = None) -> int:
     """Run a node as its ``main()``: init, spin until SIGINT/SIGTERM, final messages, shutdown.
+
+    :func:`run_nodes` with one node.
 
     Args:
         factory: Builds the node (after ``rclpy.init``): a :class:`BenchNode`, or a
@@ -699,30 +789,4 @@ def run(factory: Callable[[], BenchNode], name: str, args: list[str] | None = No
     Returns:
         Exit code: 0 after a normal stop, 1 if the parameters were invalid.
     """
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    stop = _StopFlag()
-    stop.install()
-    node: Node | None = None
-    code = 0
-    try:
-        node = factory()
-        spin_until_stopped(node, stop.event)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ParameterError as exc:
-        get_logger(name).fatal(f'invalid parameters: {exc}')
-        code = 1
-    finally:
-        if node is not None:
-            try:
-                final_work(node)
-            except Exception as exc:  # noqa: BLE001 - report, then still shut down
-                node.get_logger().error(f'shutdown work failed: {exc!r}')
-            node.destroy_node()
-        rclpy.try_shutdown()
-        # As the process's main (args None: console script, ros2 run, launch) only the exit
-        # follows, which takes seconds in Fast DDS' atexit teardown on a loaded machine. Python's
-        # default SIGINT handler would turn the second Ctrl-C (the terminal's and launch's
-        # SIGINT) into a KeyboardInterrupt traceback at interpreter exit, or exit code -2.
-        stop.restore(exiting=args is None)
-    return code
+    return run_nodes([(name, factory)], args)
