@@ -34,27 +34,33 @@ Arguments (``ros2 launch hydroservo_ros sim.launch.py --show-args``):
   ``clock_mode: lockstep``; the recorded bag then equals the in-process ``experiment`` run of
   the same files (docs/ros.md, "Lockstep over ROS");
 * ``config_dir``: directory of the parameter files (default: the installed
-  share/hydroservo_ros/config); ``controller_params``: another controller parameter file.
+  share/hydroservo_ros/config); ``controller_params``: another controller parameter file;
+* ``process``: separate (default: one process per node) | composed: plant_sim, the
+  reference(s) and the controller(s) in one process on one executor (``sim_graph``, the
+  same nodes, names, topics and parameters); the recorder stays a process of its own.
 
-plant_sim gets config/bench.yaml (the bench model) and then config/plant_sim.yaml (its node
-keys), so the bench numbers exist once. For the other nodes the launch file reads the node's
-section of its parameter file and applies the arguments to it, and passes the result as one
-parameter dict: rcl lets a node's own section of a parameter file win over ``/**`` overrides
-whatever their order, so a file plus an override dict could silently ignore the argument.
+Which nodes, named how, with which parameters is :mod:`hydroservo_ros.graph`, for both
+process layouts: plant_sim gets config/bench.yaml (the bench model) and then
+config/plant_sim.yaml (its node keys), so the bench numbers exist once. For the other nodes
+the node's section of its parameter file is read, the arguments are applied to it, and the
+result is passed as one parameter dict: rcl lets a node's own section of a parameter file
+win over ``/**`` overrides whatever their order, so a file plus an override dict could
+silently ignore the argument.
 """
 
 import os
 
+from hydroservo_ros import graph
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, ExecuteProcess, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
 PACKAGE = 'hydroservo_ros'
-CONTROLLERS = ('linear', 'smc')
-VARIANTS = ('classic', 'feedforward', 'sigmoid')
+CONTROLLERS = graph.CONTROLLERS
+VARIANTS = graph.VARIANTS
 AXES = ('compression', 'traction')
-PROFILES = ('hold', 'step', 'sine', 'trapezoid', 'excite')
+PROFILES = graph.PROFILES
 
 ARGUMENTS = (
     ('controller', 'smc', 'position controller: linear | smc'),
@@ -71,8 +77,11 @@ ARGUMENTS = (
     ('clock', 'realtime', 'realtime | lockstep: plant_sim advances one sample when the '
                           'controllers answered it and publishes /clock; every node runs '
                           'with use_sim_time'),
+    ('process', 'separate', 'separate | composed: plant_sim, reference(s) and controller(s) '
+                            'in one process on one executor (sim_graph); the same nodes and '
+                            'topics'),
 )
-CLOCKS = ('realtime', 'lockstep')
+CLOCKS = graph.CLOCKS
 
 
 def config_dir(value: str) -> str:
@@ -98,30 +107,19 @@ def flag(context, name: str) -> bool:
         'true', 'True', '1')
 
 
-def node_parameters(path: str, node_name: str, overrides: dict) -> dict:
-    """Return the ``node_name`` section of parameter file ``path`` with ``overrides`` applied.
+#: The launch arguments of the graph's nodes, by their hydroservo_ros.graph keyword.
+GRAPH_ARGUMENTS = {'controller': CONTROLLERS, 'variant': VARIANTS, 'axis': AXES + ('both',),
+                   'profile': PROFILES, 'clock': CLOCKS}
 
-    Nested maps are merged key by key (``{'profile': {'kind': 'step'}}`` changes only
-    ``profile.kind``).
-    """
-    from hydroservo_ros.params import read_ros_params
 
-    def merge(base: dict, extra: dict) -> dict:
-        out = dict(base)
-        for key, value in extra.items():
-            if isinstance(value, dict) and isinstance(out.get(key), dict):
-                out[key] = merge(out[key], value)
-            else:
-                out[key] = value
-        return out
-    return merge(read_ros_params(path, node_name), overrides)
+def graph_choices(context) -> dict:
+    """Return the graph's choices (controller, variant, axis, profile, clock), checked."""
+    return {name: choice(context, name, allowed) for name, allowed in GRAPH_ARGUMENTS.items()}
 
 
 def clock_parameters(context, clock_mode: bool = True) -> dict:
     """Return the parameters of ``clock:=lockstep`` (use_sim_time, clock_mode), or none."""
-    if choice(context, 'clock', CLOCKS) == 'realtime':
-        return {}
-    return {'use_sim_time': True, **({'clock_mode': 'lockstep'} if clock_mode else {})}
+    return graph.clock_parameters(choice(context, 'clock', CLOCKS), clock_mode)
 
 
 def recording_actions(context, directory: str) -> list:
@@ -134,8 +132,8 @@ def recording_actions(context, directory: str) -> list:
         overrides = {'output': bag} if bag else {}
         overrides.update(clock_parameters(context, clock_mode=False))
         return [Node(package=PACKAGE, executable='recorder', name='recorder', output='screen',
-                     parameters=[node_parameters(os.path.join(directory, 'recorder.yaml'),
-                                                 'recorder', overrides)])]
+                     parameters=[graph.node_parameters(os.path.join(directory, 'recorder.yaml'),
+                                                       'recorder', overrides)])]
     from hydroservo_ros import topics
     cmd = ['ros2', 'bag', 'record', '-s', 'mcap']
     if clock_parameters(context):
@@ -146,56 +144,37 @@ def recording_actions(context, directory: str) -> list:
                            name='ros2_bag_record')]
 
 
-def controller_actions(context, directory: str) -> list:
-    """Return the reference and controller nodes for the chosen axis, controller, profile.
+def controller_params(context) -> str:
+    """Return the ``controller_params`` argument ('': the config directory's file)."""
+    return LaunchConfiguration('controller_params').perform(context).strip()
 
-    With ``axis:=both`` one reference and one controller per axis, their node names suffixed
-    with the axis (the parameters come as one dict, so the file's section name still fits).
+
+def graph_actions(context, directory: str) -> list:
+    """Return plant_sim, the reference(s) and the controller(s), as one or several processes.
+
+    ``process:=separate``: one ``Node`` per :class:`hydroservo_ros.graph.NodeSpec`.
+    ``process:=composed``: one ``sim_graph`` process with the same choices, which builds the
+    same specs in one process.
     """
-    controller = choice(context, 'controller', CONTROLLERS)
-    axis = choice(context, 'axis', AXES + ('both',))
-    profile = choice(context, 'profile', PROFILES)
-    params_file = (LaunchConfiguration('controller_params').perform(context).strip()
-                   or os.path.join(directory, f'{controller}_controller.yaml'))
-    executable = f'{controller}_controller'
-    actions = []
-    for one in AXES if axis == 'both' else (axis,):
-        suffix = f'_{one}' if axis == 'both' else ''
-        overrides = {'axis': one, **clock_parameters(context)}
-        if controller == 'smc':
-            overrides['variant'] = choice(context, 'variant', VARIANTS)
-        reference = node_parameters(os.path.join(directory, 'reference.yaml'), 'reference',
-                                    {'axis': one, 'profile': {'kind': profile},
-                                     **clock_parameters(context)})
-        actions += [
-            Node(package=PACKAGE, executable='reference', name=f'reference{suffix}',
-                 output='screen', parameters=[reference]),
-            Node(package=PACKAGE, executable=executable, name=f'{executable}{suffix}',
-                 output='screen',
-                 parameters=[node_parameters(params_file, executable, overrides)]),
-        ]
-    return actions
-
-
-def plant_actions(context, directory: str) -> list:
-    """Return the simulated bench: plant_sim with bench.yaml, then plant_sim.yaml.
-
-    With ``clock:=lockstep`` it waits for the commands of the axis (or both) the controllers
-    drive; these keys are in neither file, so the dict after them takes effect.
-    """
-    clock = clock_parameters(context)
-    if clock:
-        clock['lockstep_axes'] = choice(context, 'axis', AXES + ('both',))
-    return [Node(package=PACKAGE, executable='plant_sim', name='plant_sim', output='screen',
-                 parameters=[os.path.join(directory, 'bench.yaml'),
-                             os.path.join(directory, 'plant_sim.yaml')]
-                 + ([clock] if clock else []))]
+    choices = graph_choices(context)
+    extra = controller_params(context)
+    if choice(context, 'process', graph.PROCESSES) == 'composed':
+        arguments = [f'--{name.replace("_", "-")}={value}' for name, value in choices.items()]
+        arguments.append(f'--config-dir={directory}')
+        if extra:
+            arguments.append(f'--controller-params={extra}')
+        # No name, no parameters: a node name or a dict given to the process would reach
+        # every node in it (global arguments); sim_graph gives each node its own.
+        return [Node(package=PACKAGE, executable='sim_graph', output='screen',
+                     arguments=arguments)]
+    return [Node(package=PACKAGE, executable=spec.executable, name=spec.name, output='screen',
+                 parameters=list(spec.parameters))
+            for spec in graph.sim_specs(directory, controller_params=extra, **choices)]
 
 
 def _setup(context, *args, **kwargs) -> list:
     directory = config_dir(LaunchConfiguration('config_dir').perform(context).strip())
-    return (recording_actions(context, directory) + plant_actions(context, directory)
-            + controller_actions(context, directory))
+    return recording_actions(context, directory) + graph_actions(context, directory)
 
 
 def generate_launch_description() -> LaunchDescription:
