@@ -6,9 +6,10 @@ import sys
 from setuptools import find_packages, setup
 
 package_name = 'hydroservo_ros'
-#: The node executables, also the console scripts of the same names.
+#: The node executables, also the console scripts of the same names (sim_graph: the
+#: composed graph, several nodes in one process).
 NODES = ['plant_sim', 'reference', 'linear_controller', 'smc_controller', 'recorder',
-         'can_bridge']
+         'can_bridge', 'sim_graph']
 
 data_files = [
     ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
