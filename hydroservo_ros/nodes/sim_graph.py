@@ -116,6 +116,17 @@ def specs(options: argparse.Namespace) -> list[graph.NodeSpec]:
     return out
 
 
+def build_order(nodes: list[graph.NodeSpec]) -> list[graph.NodeSpec]:
+    """Return ``nodes`` in the order they are built: plant_sim last.
+
+    plant_sim publishes its first sample as it starts (in lockstep: sample 0, which it then
+    holds until the controllers answer it, published again only after ``lockstep_timeout``);
+    built last, the references and controllers already subscribe.
+    """
+    return ([s for s in nodes if s.executable != 'plant_sim']
+            + [s for s in nodes if s.executable == 'plant_sim'])
+
+
 def node_cli_args(spec: graph.NodeSpec, directory: Path) -> list[str]:
     """Return the node-local command line of ``spec`` (its name and parameters).
 
@@ -158,7 +169,7 @@ def main(args: list[str] | None = None) -> int:
         try:
             nodes: list[NodeFactory] = [
                 (spec.name, factory(spec, node_cli_args(spec, Path(tmp))))
-                for spec in specs(options)]
+                for spec in build_order(specs(options))]
         except (ParameterError, ValueError, OSError) as exc:
             print(f'{PROG}: {exc}', file=sys.stderr)
             return 2
