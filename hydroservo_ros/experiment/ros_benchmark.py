@@ -17,8 +17,11 @@
 A benchmark, not a test: it starts the simulated bench as real processes (recorder,
 plant_sim, the controller node, reference; each ``python -m hydroservo_ros.nodes.<node>``
 with the shipped parameter files and ``-p executor:=<kind>``), runs ``--duration`` seconds
-of the reference's sine in real time, once per executor of ``--executors``, and prints per
-run, from the recorder's bag and /proc:
+of the reference's sine in real time, once per executor of ``--executors`` and per process
+layout of ``--process`` (``separate``: a process per node; ``composed``: plant_sim, the
+reference and the controller in one ``python -m hydroservo_ros.nodes.sim_graph`` process on
+one executor, the recorder still a process of its own), and prints per run, from the
+recorder's bag and /proc:
 
 - ``position``: samples recorded in the window against plant_sim's grid (duration / period;
   a sample plant_sim skipped after a late tick counts as missing), their rate, and the
@@ -29,14 +32,17 @@ run, from the recorder's bag and /proc:
   periods): the median over the windows of each, the largest p95, the windows with a
   computed command (a window in which the controller stayed neutral has none). Receive
   times at the recorder are no measure of it: a recorder that lags stamps its backlog late;
-- ``cpu_percent``: per node process, user + system time over the window (100 = one core);
+- ``cpu_percent``: per process, user + system time over the window (100 = one core);
+  ``cpu_percent_graph``: the processes of plant_sim, reference and controller together (the
+  recorder left out);
 - ``plant_sim``: its achieved rate and late ticks (its /diagnostics);
 - ``controller``: its timing-monitor trips and the neutral episodes it logged;
 - ``tracking``: max |e| over the window and its ratio to the offline lockstep run of the
   same configuration (:func:`hydroservo_ros.experiment.runner.run_axis`).
 
-With ``--clocks`` including ``lockstep`` (the default runs both), one more run puts every node
-in lockstep (use_sim_time, ``clock_mode: lockstep``, plant_sim's ``lockstep_end_time`` at
+With ``--clocks`` including ``lockstep`` (the default runs both), one more run per process
+layout puts every node in lockstep (use_sim_time, ``clock_mode: lockstep``, plant_sim's
+``lockstep_end_time`` at
 ``--duration`` + 1 s, events executor) and prints ``real_time_factor`` (simulated s per wall s
 from plant_sim's first answered sample to its end of run, its own log line), the samples
 recorded, ``max_abs_dx_m`` and ``max_abs_du`` (the bag's measured positions and commands
@@ -96,6 +102,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--burst', type=int, default=10000, metavar='N',
                         help='--ros --rig: garbage frames sent after the window, 0: none '
                              '(default: %(default)s)')
+    parser.add_argument('--process', default='separate',
+                        help='--ros: process layouts to run, comma separated: separate (a '
+                             'process per node) and composed (plant_sim, reference and '
+                             'controller in one sim_graph process, one executor) '
+                             '(default: %(default)s)')
     parser.add_argument('--clocks', default='realtime,lockstep',
                         help='--ros: clock modes to run, comma separated: realtime (once per '
                              'executor) and lockstep (/clock, events executor) '
@@ -104,8 +115,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='--ros: controller node, with its shipped parameter file '
                              '(default: %(default)s)')
     parser.add_argument('--keep', type=Path, default=None, metavar='DIR',
-                        help="--ros: keep each run's bag and node logs in DIR/<executor> "
-                             '(default: a temporary directory, removed)')
+                        help="--ros: keep each run's bag and node logs in DIR/<run> "
+                             '(<executor>, lockstep_<executor>, composed_<executor>, ...; '
+                             'default: a temporary directory, removed)')
     parser.add_argument('--config-dir', type=Path, default=None,
                         help='--ros: directory of the parameter files (default: the shipped '
                              'config/)')
@@ -175,18 +187,44 @@ def _wait_for(proc: Process, text: str, timeout: float) -> None:
         time.sleep(0.1)
 
 
+def composed_argv(config: Path, controller: str, executor: str,
+                  extra_params: Path | None = None) -> list[str]:
+    """Return the sim_graph command of the graph ``run_graph`` runs as separate processes.
+
+    The same files and choices: the controller's variant and the reference's profile as its
+    files say (sim_graph, like sim.launch.py, applies its own); with ``extra_params`` (a
+    global parameter file whose section names plant_sim alone: its ``lockstep_end_time``)
+    the lockstep clock.
+    """
+    from hydroservo_ros.params import read_ros_params
+    node = f'{controller}_controller'
+    law = read_ros_params(config / f'{node}.yaml', node)
+    profile = read_ros_params(config / 'reference.yaml', 'reference').get('profile', {})
+    argv = [sys.executable, '-m', 'hydroservo_ros.nodes.sim_graph', '--controller', controller,
+            '--axis', 'compression', '--profile', str(profile.get('kind', 'sine')),
+            '--config-dir', str(config), '--executor', executor]
+    if 'variant' in law:
+        argv += ['--variant', str(law['variant'])]
+    if extra_params is None:
+        return argv
+    return argv + ['--clock', 'lockstep', '--ros-args', '--params-file', str(extra_params)]
+
+
 def run_graph(config: Path, controller: str, executor: str, duration: float,
-              work: Path, lockstep: bool = False) -> dict[str, Any]:
-    """Run the graph once; return the bag path, CPU per node and the exit codes.
+              work: Path, lockstep: bool = False, process: str = 'separate') -> dict[str, Any]:
+    """Run the graph once; return the bag path, CPU per process and the exit codes.
 
     With ``lockstep`` every node runs with use_sim_time and ``clock_mode: lockstep``; the run
     lasts until plant_sim logs the end of ``duration`` s of simulated time (its
-    ``lockstep_end_time``), and its log line gives the speed.
+    ``lockstep_end_time``), and its log line gives the speed. With ``process='composed'``
+    plant_sim, the controller and the reference are one process, ``sim_graph``
+    (:func:`composed_argv`).
     """
     env = _env()
     work.mkdir(parents=True, exist_ok=True)
     bag = work / 'bag'
     node = f'{controller}_controller'
+    end_time = float(duration + 1.0)
     files = {'recorder': ['recorder.yaml'], 'plant_sim': ['bench.yaml', 'plant_sim.yaml'],
              node: [f'{node}.yaml'], 'reference': ['reference.yaml']}
 
@@ -201,7 +239,7 @@ def run_graph(config: Path, controller: str, executor: str, duration: float,
                 args += ['-p', 'clock_mode:=lockstep']
             if name == 'plant_sim':
                 args += ['-p', 'lockstep_axes:=compression', '-p',
-                         f'lockstep_end_time:={float(duration + 1.0)!r}']
+                         f'lockstep_end_time:={end_time!r}']
         return Process(name, [sys.executable, '-m', f'hydroservo_ros.nodes.{MODULES[name]}',
                               *args], work / f'{name}.log', env)
 
@@ -209,28 +247,38 @@ def run_graph(config: Path, controller: str, executor: str, duration: float,
     try:
         procs['recorder'] = start('recorder', '-p', f'output:={bag}')
         _wait_for(procs['recorder'], 'recording', 120.0)
-        procs['plant_sim'] = start('plant_sim')
-        procs[node] = start(node)
-        _wait_for(procs[node], 'controller on axis', 120.0)
-        procs['reference'] = start('reference')
+        if process == 'composed':
+            extra = work / 'plant_sim_lockstep.yaml' if lockstep else None
+            if extra is not None:
+                extra.write_text(f'plant_sim:\n  ros__parameters:\n    lockstep_end_time: '
+                                 f'{end_time!r}\n')
+            procs['sim_graph'] = Process('sim_graph', composed_argv(
+                config, controller, executor, extra), work / 'sim_graph.log', env)
+            plant = controller_proc = reference = procs['sim_graph']
+        else:
+            plant = procs['plant_sim'] = start('plant_sim')
+            controller_proc = procs[node] = start(node)
+        _wait_for(controller_proc, 'controller on axis', 120.0)
+        if process != 'composed':
+            reference = procs['reference'] = start('reference')
         # Not the controller's "control resumed": where the graph cannot keep its rate the
         # timing monitor may hold the controller neutral from the start.
-        _wait_for(procs['reference'], 'profile time starts', 120.0)
+        _wait_for(reference, 'profile time starts', 120.0)
         cpu0 = {name: p.cpu_s() for name, p in procs.items()}
         t0 = time.monotonic()
         if lockstep:
-            _wait_for(procs['plant_sim'], 'lockstep: end of run', 60.0 + 60.0 * duration)
+            _wait_for(plant, 'lockstep: end of run', 60.0 + 60.0 * duration)
         else:
             time.sleep(duration + 1.0)
         wall = time.monotonic() - t0
         cpu = {name: 100.0 * (p.cpu_s() - cpu0[name]) / wall for name, p in procs.items()}
     finally:
         codes = {}
-        for name in ('reference', node, 'plant_sim', 'recorder'):
+        for name in ('reference', node, 'plant_sim', 'sim_graph', 'recorder'):
             if name in procs:
                 codes[name] = procs[name].stop()
     return {'bag': bag, 'cpu_percent': cpu, 'exit_codes': codes,
-            'controller_log': procs[node].output(), 'plant_log': procs['plant_sim'].output()}
+            'controller_log': controller_proc.output(), 'plant_log': plant.output()}
 
 
 def _quantiles_ms(values: np.ndarray) -> dict[str, float]:
@@ -402,54 +450,101 @@ def lockstep_figures(bag: Path, config: Path, controller: str, axis: str, period
             'max_abs_dx_m': float(dx.max()), 'max_abs_du': float(du.max())}
 
 
+def _cases(args: argparse.Namespace) -> list[tuple[str, str, bool]]:
+    """Return the runs (process layout, executor, lockstep) of the options, checked."""
+    def listed(text: str, option: str, allowed: tuple[str, ...]) -> list[str]:
+        values = [v.strip() for v in text.split(',') if v.strip()]
+        bad = sorted(set(values) - set(allowed))
+        if bad:
+            raise RuntimeError(f'{option}: unknown {", ".join(bad)} (allowed: '
+                               f'{", ".join(allowed)})')
+        return values
+    clocks = listed(args.clocks, '--clocks', ('realtime', 'lockstep'))
+    layouts = listed(args.process, '--process', ('separate', 'composed'))
+    executors = listed(args.executors, '--executors', ('events', 'single'))
+    cases = []
+    for process in layouts:
+        if 'realtime' in clocks:
+            cases += [(process, executor, False) for executor in executors]
+        if 'lockstep' in clocks:
+            cases.append((process, 'events', True))
+    return cases
+
+
+def _work_name(process: str, executor: str, lockstep: bool) -> str:
+    name = f'lockstep_{executor}' if lockstep else executor
+    return name if process == 'separate' else f'{process}_{name}'
+
+
 def ros_benchmark(args: argparse.Namespace) -> dict[str, Any]:
-    """Run the graph with each executor; return the figures (module docstring)."""
+    """Run the graph with each executor and process layout; return the figures (module doc)."""
     from hydroservo_ros.model.parameters import default_config_path, load_bench
     config = args.config_dir or default_config_path().parent
     period = 1.0 / load_bench(config / 'bench.yaml').simulation.sensor_rate
     axis = 'compression'
-    load_before = os.getloadavg()[0]
+    load_before = os.getloadavg()
     runs = []
-    clocks = [c.strip() for c in args.clocks.split(',') if c.strip()]
-    bad = sorted(set(clocks) - {'realtime', 'lockstep'})
-    if bad:
-        raise RuntimeError(f'--clocks: unknown {", ".join(bad)} (allowed: realtime, lockstep)')
-    cases = [(e.strip(), False) for e in args.executors.split(',')
-             if e.strip() and 'realtime' in clocks]
-    if 'lockstep' in clocks:
-        cases.append(('events', True))
+    cases = _cases(args)
     with tempfile.TemporaryDirectory(prefix='hydroservo_bench_ros_') as tmp:
-        for executor, lockstep in cases:
-            work = (args.keep or Path(tmp)) / (f'lockstep_{executor}' if lockstep else executor)
+        for process, executor, lockstep in cases:
+            work = (args.keep or Path(tmp)) / _work_name(process, executor, lockstep)
             if (work / 'bag').exists():
                 raise RuntimeError(f'{work / "bag"} exists: choose another --keep directory')
+            load = os.getloadavg()
             run = run_graph(config, args.node_controller, executor, args.duration, work,
-                            lockstep)
+                            lockstep, process)
+            cpu = run['cpu_percent']
+            common = {'process': process, 'executor': executor, 'cpu_percent': cpu,
+                      'cpu_percent_total': sum(cpu.values()),
+                      'cpu_percent_graph': sum(v for k, v in cpu.items() if k != 'recorder'),
+                      'exit_codes': run['exit_codes'],
+                      'load_average_before': list(load),
+                      'load_average_after': list(os.getloadavg())}
             if lockstep:
-                runs.append({'clock': 'lockstep', 'executor': executor,
-                             'cpu_percent': run['cpu_percent'],
-                             'cpu_percent_total': sum(run['cpu_percent'].values()),
-                             'exit_codes': run['exit_codes'],
+                runs.append({'clock': 'lockstep', **common,
                              **lockstep_figures(run['bag'], config, args.node_controller, axis,
                                                 period, run['plant_log'])})
                 continue
             log = run['controller_log']
-            result = {'clock': 'realtime', 'executor': executor,
-                      'cpu_percent': run['cpu_percent'],
-                      'cpu_percent_total': sum(run['cpu_percent'].values()),
-                      'exit_codes': run['exit_codes'],
+            result = {'clock': 'realtime', **common,
                       **analyze(run['bag'], axis, period, args.duration,
                                 f'{args.node_controller}_controller'),
                       'controller': {'timing_neutral_lines': log.count('neutral command: timing'),
                                      'neutral_lines': log.count('neutral command:')},
                       'tracking': tracking(run['bag'], config, args.node_controller, axis,
                                            period, args.duration)}
+            result['targets'] = targets(result)
             runs.append(result)
     return {'benchmark': 'real-time ROS graph: recorder, plant_sim, '
                          f'{args.node_controller}_controller, reference (sine)',
             'axis': axis, 'duration_s': args.duration, 'sample_period_s': period,
-            'cpu_count': os.cpu_count(), 'load_average_1min_before': load_before,
+            'cpu_count': os.cpu_count(), 'load_average_1min_before': load_before[0],
             'load_average_1min_after': os.getloadavg()[0], 'runs': runs}
+
+
+#: The targets of issue 10 for the real-time 1 kHz graph (what :func:`targets` checks).
+TARGETS = {
+    'delivered': 'at least 99 % of the samples of the grid recorded',
+    'interval_p99': 'p99 of the sample interval below 1.5 ms (both from the stamps: samples '
+                    'missing, and from the recorder receive times: jitter)',
+    'delay': "the controller's sensor-to-command delay below 1 ms (its largest window p95: "
+             'the controller reports p50 and p95 per window, no p99)',
+    'cpu': 'plant_sim, reference and controller together below 100 % of one core',
+    'tracking': 'max |e| within 10 % of the offline lockstep run',
+}
+
+
+def targets(run: dict[str, Any]) -> dict[str, bool | None]:
+    """Return, per target of :data:`TARGETS`, whether a real-time run met it (None: no data)."""
+    delay = run['sensor_to_command_ms']['p95_max']
+    return {
+        'delivered': run['position']['recorded_of_grid'] >= 0.99,
+        'interval_p99': max(run['position']['interval_from_receive_ms']['p99'],
+                            run['position']['interval_from_stamps_ms']['p99']) < 1.5,
+        'delay': None if delay is None else delay < 1.0,
+        'cpu': run['cpu_percent_graph'] < 100.0,
+        'tracking': run['tracking']['ratio_to_lockstep'] <= 1.10,
+    }
 
 
 def run(args: argparse.Namespace) -> int:
