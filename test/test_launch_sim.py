@@ -205,3 +205,30 @@ def test_sim_launch_clock_lockstep_equals_the_in_process_run(ros_package, ros2_c
     mine = (j >= k[0]) & (j <= k[-1] - 50)
     du = np.abs(u[mine] - offline.command[j[mine]])
     assert mine.sum() > 1000 and dx.max() < 1e-9 and du.max() < 1e-9, (dx.max(), du.max())
+
+
+def test_sim_launch_composed_lockstep_equals_the_in_process_run(ros_package, ros2_cli,
+                                                                processes, tmp_path):
+    """``process:=composed clock:=lockstep``: one sim_graph process, the bag is run_axis."""
+    from hydroservo_ros.experiment.ros_benchmark import lockstep_figures
+    from node_checks import CONFIG
+    bag = tmp_path / 'bag'
+    run = LaunchRun(processes, 'sim.launch.py', {
+        'controller': 'smc', 'axis': 'compression', 'profile': 'sine', 'clock': 'lockstep',
+        'process': 'composed', 'record': 'true', 'recorder': 'node', 'bag': str(bag),
+        'config_dir': str(CONFIG)})
+    run.wait_for('executor events: spinning EventsExecutor with reference, smc_controller, '
+                 'plant_sim', timeout=240.0)
+    time.sleep(4.0)
+    code = run.stop()
+    output = run.output()
+    assert code == 0, f'ros2 launch exited with {code}\n{output[-4000:]}'
+    # Two processes: the recorder and the composed graph (its nodes log under their names).
+    check_clean_exits(output, {'recorder', 'sim_graph'})
+    assert output.count('process started with pid') == 2, output[-4000:]
+    for node in ('plant_sim', 'reference', 'smc_controller'):
+        assert f'[{node}]' in output, node
+    figures = lockstep_figures(bag, CONFIG, 'smc', 'compression', 1e-3, '')
+    # From the first recorded sample to the last the nodes answered (the last 50: stopped).
+    assert figures['samples_recorded'] > 1000, figures
+    assert figures['max_abs_dx_m'] < 1e-9 and figures['max_abs_du'] < 1e-9, figures

@@ -130,7 +130,8 @@ LATCHED_SUBSCRIBER_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
 #: Largest time the executor loop blocks before it checks for a stop request [s]. Short: a
 #: SIGINT/SIGTERM of can_bridge must put its neutral frames on the bus within the command
 #: watchdog's bound (command_timeout + 2 periods = 54 ms); at 0.1 s they took 30-66 ms
-#: (test/test_can_fault_suite.py). The EventsExecutor returns only at the timeout.
+#: (test/test_can_fault_suite.py). The EventsExecutor returns only at the timeout, and only
+#: once its queue is empty (see :func:`spin_until_stopped`).
 STOP_POLL_PERIOD = 0.02
 NS_PER_S = 1_000_000_000
 #: Node names of the nodes of this package (the YAML section names).
@@ -679,10 +680,16 @@ def spin_until_stopped(nodes: Node | Sequence[Node], stop: threading.Event,
                        kind: str | None = None) -> None:
     """Spin ``nodes`` on one executor until ``stop`` is set or the context is shut down.
 
-    Both executors return from ``spin_once(timeout)`` after one callback or the timeout, so
-    the stop flag is seen within :data:`STOP_POLL_PERIOD`. The executor lets go of the nodes
-    and is shut down before anything else happens: an EventsExecutor that still holds a
-    node when the context is shut down crashes the process at exit (SIGSEGV).
+    The loop spins until a future completes or :data:`STOP_POLL_PERIOD` passed, then looks
+    at ``stop``. The EventsExecutor returns at its timeout only when its queue is empty
+    (rclpy's ``EventsQueue::RunUntil``): nodes that keep each other busy in one process (the
+    composed graph in lockstep: the plant's sample, the controller's answer, the plant's next
+    sample, ...) never leave it idle, and it would never return. So a watcher thread
+    completes the future when ``stop`` is set (not the signal handler itself: ``Future``
+    takes a lock the interrupted main thread may hold), which stops the executor at once.
+    The executor lets go of the nodes and is shut down before anything else happens: an
+    EventsExecutor that still holds a node when the context is shut down crashes the
+    process at exit (SIGSEGV).
 
     Args:
         nodes: The node, or the nodes of one process (one context).
@@ -701,13 +708,24 @@ def spin_until_stopped(nodes: Node | Sequence[Node], stop: threading.Event,
     names = '' if len(nodes) == 1 else ' with ' + ', '.join(n.get_name() for n in nodes)
     logger.info(f'executor {kind}: spinning {type(executor).__name__}{names}')
     added: list[Node] = []
+    stopped = Future()
+    finished = threading.Event()
+
+    def watch() -> None:
+        while not finished.is_set():
+            if stop.wait(0.1):
+                stopped.set_result(None)
+                return
+    watcher = threading.Thread(target=watch, name='stop watcher', daemon=True)
     try:
         for node in nodes:
             executor.add_node(node)
             added.append(node)
+        watcher.start()
         while context.ok() and not stop.is_set():
-            executor.spin_until_future_complete(Future(), timeout_sec=STOP_POLL_PERIOD)
+            executor.spin_until_future_complete(stopped, timeout_sec=STOP_POLL_PERIOD)
     finally:
+        finished.set()
         for node in added:
             executor.remove_node(node)
         executor.shutdown(timeout_sec=0.0)
