@@ -27,6 +27,10 @@ recorder's bag and /proc:
   a sample plant_sim skipped after a late tick counts as missing), their rate, and the
   sample interval p50/p99/max from the header stamps and from the recorder's receive times;
 - ``commands``: valve commands recorded, per position sample;
+- ``controller_samples``: the position samples the controller received (one command each,
+  from its own ``computed`` + ``neutral`` counts on /diagnostics between its first and last
+  status in the window) per second and against the grid: what reached the controller, where
+  ``position`` is what reached the recorder (a separate process that may lose samples);
 - ``sensor_to_command_ms``: the controller's own measure (command time minus the sample's
   stamp; its timing monitor's p50 and p95 over each /diagnostics window of ``timing_window``
   periods): the median over the windows of each, the largest p95, the windows with a
@@ -302,15 +306,36 @@ def _bag_rows(reader: Any, topic: str, stamped: bool = True) -> np.ndarray:
     return np.asarray(rows, dtype=np.int64).reshape(-1, 2)
 
 
-def _diagnostic_values(reader: Any, name: str) -> list[dict[str, str]]:
-    """Return the key/values of every /diagnostics status called ``name``, in order."""
+def _diagnostic_values(reader: Any, name: str,
+                       times: list[int] | None = None) -> list[dict[str, str]]:
+    """Return the key/values of every /diagnostics status called ``name``, in order.
+
+    ``times``, if given, gets the bag receive time [ns] of each.
+    """
     conns = [c for c in reader.connections if c.topic == topics.DIAGNOSTICS]
     out = []
-    for conn, _, raw in reader.messages(connections=conns):
+    for conn, t, raw in reader.messages(connections=conns):
         for status in reader.deserialize(raw, conn.msgtype).status:
             if status.name == name:
                 out.append({kv.key: kv.value for kv in status.values})
+                if times is not None:
+                    times.append(t)
     return out
+
+
+def _answered_rate(statuses: list[dict[str, str]], times: list[int], start_ns: int,
+                   end_ns: int) -> float | None:
+    """Return the samples the controller answered per second in [start_ns, end_ns] (receipt).
+
+    From its own counts (``computed`` + ``neutral``: one command per position sample it
+    received) in its first and last /diagnostics status of the window; None with fewer than
+    two.
+    """
+    rows = [(t, int(v['computed']) + int(v['neutral'])) for v, t in zip(statuses, times)
+            if start_ns <= t <= end_ns and 'computed' in v and 'neutral' in v]
+    if len(rows) < 2 or rows[-1][0] <= rows[0][0]:
+        return None
+    return (rows[-1][1] - rows[0][1]) / ((rows[-1][0] - rows[0][0]) / NS)
 
 
 def _delays(statuses: list[dict[str, str]]) -> dict[str, float | None]:
@@ -343,7 +368,8 @@ def analyze(bag: Path, axis: str, period: float, duration: float,
         pos = _bag_rows(reader, topics.position(axis))
         cmd = _bag_rows(reader, topics.valve_cmd(axis), stamped=False)
         plant = _diagnostic_values(reader, 'plant_sim: simulation')
-        own = _diagnostic_values(reader, f'{controller_node}: {axis}')
+        own_times: list[int] = []
+        own = _diagnostic_values(reader, f'{controller_node}: {axis}', own_times)
     if not ref.size or not pos.size:
         raise RuntimeError(f'{bag}: no reference or position samples recorded')
     start = ref[0, 0]
@@ -352,6 +378,7 @@ def analyze(bag: Path, axis: str, period: float, duration: float,
     cmd = cmd[(cmd[:, 1] >= pos[0, 1]) & (cmd[:, 1] <= pos[-1, 1])]
     grid = int(round(duration / period))
     rates = [float(v['achieved_rate_hz']) for v in plant if 'achieved_rate_hz' in v]
+    answered = _answered_rate(own, own_times, int(pos[0, 1]), int(pos[-1, 1]))
     return {
         'position': {
             'recorded': int(pos.shape[0]), 'grid': grid,
@@ -362,6 +389,9 @@ def analyze(bag: Path, axis: str, period: float, duration: float,
         'commands': {'recorded': int(cmd.shape[0]),
                      'per_position_sample': cmd.shape[0] / max(1, pos.shape[0])},
         'sensor_to_command_ms': _delays(own),
+        'controller_samples': {
+            'answered_rate_hz': answered,
+            'answered_of_grid': None if answered is None else answered * period},
         'plant_sim': {'achieved_rate_hz_median': float(np.median(rates)) if rates else None,
                       'late_ticks_total': int(plant[-1]['late_ticks_total']) if plant else None},
     }
@@ -524,7 +554,8 @@ def ros_benchmark(args: argparse.Namespace) -> dict[str, Any]:
 
 #: The targets of issue 10 for the real-time 1 kHz graph (what :func:`targets` checks).
 TARGETS = {
-    'delivered': 'at least 99 % of the samples of the grid recorded',
+    'delivered': 'at least 99 % of the samples of the grid reached the controller '
+                 '(controller_samples)',
     'interval_p99': 'p99 of the sample interval below 1.5 ms (both from the stamps: samples '
                     'missing, and from the recorder receive times: jitter)',
     'delay': "the controller's sensor-to-command delay below 1 ms (its largest window p95: "
@@ -538,7 +569,8 @@ def targets(run: dict[str, Any]) -> dict[str, bool | None]:
     """Return, per target of :data:`TARGETS`, whether a real-time run met it (None: no data)."""
     delay = run['sensor_to_command_ms']['p95_max']
     return {
-        'delivered': run['position']['recorded_of_grid'] >= 0.99,
+        'delivered': (None if run['controller_samples']['answered_of_grid'] is None
+                      else run['controller_samples']['answered_of_grid'] >= 0.99),
         'interval_p99': max(run['position']['interval_from_receive_ms']['p99'],
                             run['position']['interval_from_stamps_ms']['p99']) < 1.5,
         'delay': None if delay is None else delay < 1.0,

@@ -74,6 +74,7 @@ Logging
 
 from __future__ import annotations
 
+import gc
 import logging
 import math
 import signal
@@ -731,6 +732,18 @@ def spin_until_stopped(nodes: Node | Sequence[Node], stop: threading.Event,
         executor.shutdown(timeout_sec=0.0)
 
 
+def freeze_startup_objects() -> None:
+    """Move every object alive after the start-up out of the garbage collector's sight.
+
+    A node process holds some 160 000 objects after its imports (numba, numpy, rclpy, the
+    kernels); a full collection of them took 75-94 ms here, a stall of 75-94 samples at
+    1 kHz whenever the collector's third generation ran. ``gc.freeze()`` (Python 3.7+) keeps
+    them out of later collections, which then scan only what the run allocates.
+    """
+    gc.collect()
+    gc.freeze()
+
+
 #: A node of a process: (its name for the start-up error, a callable that builds it).
 NodeFactory = tuple[str, Callable[[], Node]]
 
@@ -769,6 +782,7 @@ def run_nodes(factories: Sequence[NodeFactory], args: list[str] | None = None,
     try:
         for name, factory in factories:
             nodes.append(factory())
+        freeze_startup_objects()
         spin_until_stopped(nodes, stop.event, executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
