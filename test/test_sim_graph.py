@@ -118,13 +118,19 @@ def test_composed_graph_publishes_the_graph_and_stops_with_neutral_commands(proc
             runs.append(Run(processes, domain, slow_config, executor, signum))
         assert spin_all(runs, lambda: all(r.commanding() for r in runs), 120.0), \
             [(r, r.proc.output()[-2000:]) for r in runs if not r.commanding()]
-        for run in runs:
-            # One process: the nodes of the separate graph, every topic of the table.
-            names = set(run.ros.probe.get_node_names())
-            assert expected <= names, (run, sorted(names))
-            published = {name for name, _ in run.ros.probe.get_topic_names_and_types()
-                         if run.ros.probe.count_publishers(name)}
-            assert set(topics.all_topics(AXES)) <= published, (run, sorted(published))
+        # One process: the nodes of the separate graph, every topic of the table (the graph
+        # information follows the data by a moment).
+        table = set(topics.all_topics(AXES))
+
+        def names(run):
+            return set(run.ros.probe.get_node_names())
+
+        def published(run):
+            return {name for name, _ in run.ros.probe.get_topic_names_and_types()
+                    if run.ros.probe.count_publishers(name)}
+        assert spin_all(runs, lambda: all(expected <= names(r) and table <= published(r)
+                                          for r in runs), 30.0), \
+            [(r, sorted(names(r)), sorted(table - published(r))) for r in runs]
         before = [{axis: len(r.commands[axis]) for axis in AXES} for r in runs]
         for run in runs:
             run.proc.send_signal(run.signum)
@@ -176,7 +182,9 @@ def test_lockstep_composed_graph_equals_the_in_process_run(ros, processes, tmp_p
     from hydroservo_ros.model.parameters import load_bench
     from hydroservo_ros.nodes.common import stamp_ns
     from hydroservo_ros.params import from_mapping, read_ros_params
-    end, period, axis = 2.0, 1e-3, 'compression'
+    # The probe sees the samples published after discovery matched it with the process (the
+    # loop does not wait for it: 0.3-1.3 s here); 5 s simulated take 2.5-4 s.
+    end, period, axis = 5.0, 1e-3, 'compression'
     extra = tmp_path / 'end.yaml'
     extra.write_text(f'plant_sim:\n  ros__parameters:\n    lockstep_end_time: {end!r}\n')
     positions = ros.collect(topics.position(axis), JointState)
@@ -187,6 +195,9 @@ def test_lockstep_composed_graph_equals_the_in_process_run(ros, processes, tmp_p
         proc.output()[-3000:]
     ros.spin_for(0.3)
     assert proc.stop(signal.SIGINT) == 0, proc.output()
+    # The global parameter file reached plant_sim alone (the others do not know the key).
+    assert f'end of run at {end:.3f} s simulated' in proc.output(), proc.output()
+    assert len(positions) >= 100, len(positions)
     k = np.array([stamp_ns(m.header.stamp) for m in positions]) / (period * NS)
     j = np.rint(k).astype(int)
     assert np.allclose(k, j, atol=1e-6) and j.max() == int(round(end / period))
@@ -196,12 +207,10 @@ def test_lockstep_composed_graph_equals_the_in_process_run(ros, processes, tmp_p
     law = make_controller('linear', bench, axis, CONFIG / 'linear_controller.yaml', period)
     offline = run_axis(bench, axis, law, profile, end + period, period)
     x = np.array([m.position[0] for m in positions])
-    # The probe's best-effort reader may lose samples when it lags; the loop does not.
-    assert j.size >= 0.3 * offline.t.size, j.size
     assert np.max(np.abs(x - offline.measurement[j, 0])) < 1e-9
     stamps = np.array([stamp_ns(m.header.stamp) for m in commands])
     u = np.array([m.effort[0] for m in commands])
     i = np.rint(stamps / (period * NS)).astype(int)
     answered = i < j.max()            # the last sample's answer is the final neutral
-    assert answered.sum() >= 0.3 * offline.t.size and np.count_nonzero(u[answered])
+    assert answered.sum() >= 100 and np.count_nonzero(u[answered])
     assert np.max(np.abs(u[answered] - offline.command[i[answered]])) < 1e-9
