@@ -105,6 +105,7 @@ def spin_all(runs, condition, timeout):
     return True
 
 
+@pytest.mark.slow
 def test_composed_graph_publishes_the_graph_and_stops_with_neutral_commands(processes,
                                                                             slow_config):
     """SIGINT and SIGTERM with each executor: four graphs at once, each in its own domain."""
@@ -172,6 +173,7 @@ def test_a_bad_option_is_argparse_exit_code_2(processes):
     assert "invalid choice: 'sideways'" in proc.output()
 
 
+@pytest.mark.slow
 def test_lockstep_composed_graph_equals_the_in_process_run(ros, processes, tmp_path):
     import numpy as np
     from sensor_msgs.msg import JointState
