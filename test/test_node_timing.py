@@ -26,6 +26,7 @@ the load stays within the profile's range plus ``ENVELOPE_MARGIN``, far from the
 import os
 import subprocess
 import sys
+import time
 
 from hydroservo_ros import topics
 from hydroservo_ros.nodes.smc_controller import SmcControllerNode
@@ -71,6 +72,26 @@ def test_irregular_samples_give_neutral_with_an_error_then_control_resumes(ros, 
     assert rig.commands()[-1] != 0.0
     status = node_statuses(diagnostics, NAME)[-1]
     assert status['values']['timing_trips'] == '1', status
+
+
+def test_diagnostics_give_the_p99_delay_of_every_command_between_two_reports(ros, tmp_path):
+    node = ros.start(SmcControllerNode, params_file(tmp_path, YAML, NAME, **TIMING))
+    diagnostics = collect_diagnostics(ros)
+    rig = ControllerRig(ros)
+    assert rig.run_until(lambda: rig.commands() and rig.commands()[-1] != 0.0, period=PERIOD)
+    before = node._counts['computed']     # answers to unstamped samples: no delay
+    for _ in range(60):               # stamped samples: the delay runs from the stamp
+        rig.position_stamp_ns = time.time_ns()
+        assert rig.step(PERIOD)
+    stamped = node._counts['computed'] - before
+    statuses = [s['values'] for s in node_statuses(diagnostics, NAME)]
+    counted = [int(v['delays_counted']) for v in statuses]
+    # Each command answering a stamped sample counted in exactly one report (the newest
+    # ones may not be reported yet); a report's p99 covers its own commands only.
+    assert 0.5 * stamped < sum(counted) <= stamped, (counted, stamped)
+    p99 = [float(v['delay_p99_ms']) for v, n in zip(statuses, counted) if n]
+    assert p99 and all(0.0 < d < 50.0 for d in p99), p99
+    assert all(v['delay_p99_ms'] == 'nan' for v, n in zip(statuses, counted) if not n)
 
 
 def test_timing_parameters_are_validated(ros, tmp_path):

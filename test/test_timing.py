@@ -14,7 +14,8 @@
 
 """The timing monitor of the controllers: intervals, gaps, delays, recovery (no ROS)."""
 
-from hydroservo_ros.control.timing import TimingLimits, TimingMonitor
+from hydroservo_ros.control.timing import DelayHistogram, TimingLimits, TimingMonitor
+import numpy as np
 import pytest
 
 MS = 1_000_000
@@ -105,3 +106,27 @@ def test_invalid_limits_are_refused(field, value):
     kwargs[field] = value
     with pytest.raises(ValueError, match=f'TimingLimits.{field}'):
         TimingLimits(**kwargs)
+
+
+def test_delay_histogram_p99_is_the_bin_above_the_nearest_rank_value():
+    rng = np.random.default_rng(7)
+    delays_ns = rng.gamma(2.0, 250e3, size=1000).astype(int)     # about 0.5 ms, a long tail
+    hist = DelayHistogram(resolution=1e-5, limit=0.05)
+    for d in delays_ns:
+        hist.add(int(d))
+    assert hist.count == 1000
+    for q in (0.5, 0.95, 0.99):
+        exact = np.sort(delays_ns)[int(np.ceil(q * 1000)) - 1] * 1e-9    # nearest rank
+        assert exact < hist.quantile(q) <= exact + 1e-5, q
+    hist.reset()
+    assert hist.count == 0 and np.isnan(hist.quantile(0.99))
+
+
+def test_delay_histogram_clips_to_its_range():
+    hist = DelayHistogram(resolution=1e-5, limit=1e-3)
+    for d in (-5, 0, 2 * MS, 3 * MS):           # a negative delay counts as 0; 2 ms overflow
+        hist.add(d)
+    assert hist.quantile(0.25) == pytest.approx(1e-5)
+    assert hist.quantile(0.99) == pytest.approx(1e-3)           # reported as the limit
+    with pytest.raises(ValueError, match='resolution'):
+        DelayHistogram(resolution=1e-3, limit=1e-3)

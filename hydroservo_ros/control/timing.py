@@ -41,7 +41,11 @@ seconds. The controller node commands neutral while it is tripped and reports th
 - p95 delay 3 T;
 - recovery 0.5 s.
 
-Pure Python, allocation-light (one deque entry per sample); no ROS.
+:class:`DelayHistogram` counts the delays between two /diagnostics reports in fixed bins, so a
+report can give their p99 over a whole period (a thousand samples at 1 kHz), which the 50-sample
+window cannot.
+
+Pure Python, allocation-light (one deque entry per sample, one bin increment); no ROS.
 """
 
 from __future__ import annotations
@@ -188,3 +192,47 @@ class TimingMonitor:
         """Return the ``q`` quantile (nearest rank) of the values [s]."""
         ordered = sorted(v for _, v in values)
         return ordered[max(0, min(len(ordered) - 1, int(math.ceil(q * len(ordered))) - 1))] * 1e-9
+
+
+class DelayHistogram:
+    """Counts of delays in bins of ``resolution``, for quantiles over a reporting period.
+
+    One list increment per delay; values at or above ``limit`` fall into the last bin (their
+    quantile is then reported as ``limit``).
+
+    Args:
+        resolution: Bin width [s] (default 10 us).
+        limit: Upper end of the bins [s] (default 50 ms).
+    """
+
+    def __init__(self, resolution: float = 1e-5, limit: float = 0.05) -> None:
+        """Start with no delay counted."""
+        if not (resolution > 0.0 and limit > resolution):
+            raise ValueError(f'DelayHistogram: resolution {resolution!r} s and limit '
+                             f'{limit!r} s must satisfy 0 < resolution < limit')
+        self._bin_ns = int(round(resolution * 1e9))
+        self._bins = int(math.ceil(limit / resolution))
+        self._counts = [0] * (self._bins + 1)
+        self.count = 0
+
+    def add(self, delay_ns: int) -> None:
+        """Count one delay [ns] (a negative one as 0)."""
+        self._counts[min(max(delay_ns, 0) // self._bin_ns, self._bins)] += 1
+        self.count += 1
+
+    def quantile(self, q: float) -> float:
+        """Return the upper edge [s] of the bin that holds quantile ``q``; NaN if none counted."""
+        if not self.count:
+            return math.nan
+        rank = max(1, int(math.ceil(q * self.count)))
+        seen = 0
+        for k, n in enumerate(self._counts):
+            seen += n
+            if seen >= rank:
+                return min(k + 1, self._bins) * self._bin_ns * 1e-9
+        return self._bins * self._bin_ns * 1e-9   # pragma: no cover - the loop always returns
+
+    def reset(self) -> None:
+        """Forget every delay (the start of a new reporting period)."""
+        self._counts = [0] * (self._bins + 1)
+        self.count = 0

@@ -33,7 +33,8 @@ recorder's bag and /proc:
   ``position`` is what reached the recorder (a separate process that may lose samples);
 - ``sensor_to_command_ms``: the controller's own measure (command time minus the sample's
   stamp; its timing monitor's p50 and p95 over each /diagnostics window of ``timing_window``
-  periods): the median over the windows of each, the largest p95, the windows with a
+  periods, and the p99 over every command since its previous report): the median over the
+  windows of p50 and p95, the largest p95 and p99, the windows with a
   computed command (a window in which the controller stayed neutral has none). Receive
   times at the recorder are no measure of it: a recorder that lags stamps its backlog late;
 - ``cpu_percent``: per process, user + system time over the window (100 = one core);
@@ -344,10 +345,14 @@ def _delays(statuses: list[dict[str, str]]) -> dict[str, float | None]:
         values = np.asarray([float(v[key]) for v in statuses if key in v], dtype=float)
         return values[np.isfinite(values)]
     p50, p95 = column('delay_p50_ms'), column('delay_p95_ms')
+    # p99 over every command between two reports (a report with no command: NaN, dropped)
+    p99 = column('delay_p99_ms')
     if not p95.size:
-        return {'p50_median': None, 'p95_median': None, 'p95_max': None, 'windows': 0}
+        return {'p50_median': None, 'p95_median': None, 'p95_max': None, 'p99_max': None,
+                'windows': 0}
     return {'p50_median': float(np.median(p50)), 'p95_median': float(np.median(p95)),
-            'p95_max': float(p95.max()), 'windows': int(p95.size)}
+            'p95_max': float(p95.max()), 'p99_max': float(p99.max()) if p99.size else None,
+            'windows': int(p95.size)}
 
 
 def analyze(bag: Path, axis: str, period: float, duration: float,
@@ -558,8 +563,9 @@ TARGETS = {
                  '(controller_samples)',
     'interval_p99': 'p99 of the sample interval below 1.5 ms (both from the stamps: samples '
                     'missing, and from the recorder receive times: jitter)',
-    'delay': "the controller's sensor-to-command delay below 1 ms (its largest window p95: "
-             'the controller reports p50 and p95 per window, no p99)',
+    'delay': "the controller's sensor-to-command delay p99 below 1 ms (the largest p99 of "
+             'its /diagnostics periods, each over every command of the period: below 1 ms in '
+             'each period is below 1 ms over the run)',
     'cpu': 'plant_sim, reference and controller together below 100 % of one core',
     'tracking': 'max |e| within 10 % of the offline lockstep run',
 }
@@ -567,7 +573,7 @@ TARGETS = {
 
 def targets(run: dict[str, Any]) -> dict[str, bool | None]:
     """Return, per target of :data:`TARGETS`, whether a real-time run met it (None: no data)."""
-    delay = run['sensor_to_command_ms']['p95_max']
+    delay = run['sensor_to_command_ms']['p99_max']
     return {
         'delivered': (None if run['controller_samples']['answered_of_grid'] is None
                       else run['controller_samples']['answered_of_grid'] >= 0.99),

@@ -90,7 +90,7 @@ from typing import Any
 
 from hydroservo_ros import messages, topics
 from hydroservo_ros.control.base import KernelController
-from hydroservo_ros.control.timing import TimingLimits, TimingMonitor
+from hydroservo_ros.control.timing import DelayHistogram, TimingLimits, TimingMonitor
 from hydroservo_ros.model.measurement import AxisMeasurement, Reference
 from hydroservo_ros.nodes.common import (BenchNode, command_message, COMMAND_QOS,
                                          ConfigPublisher, DiagnosticsPublisher, fill_command,
@@ -225,6 +225,8 @@ class ControllerNode(BenchNode):
         old = getattr(self, '_timing', None)
         if old is None or old.limits != limits:
             self._timing = TimingMonitor(limits)
+        if getattr(self, '_delays', None) is None:
+            self._delays = DelayHistogram()   # between two /diagnostics reports: delay_p99_ms
         # In lockstep the samples' timing is simulated time: regular by construction.
         self._timing_on = options.timing_monitor and not self._lockstep
 
@@ -430,6 +432,7 @@ class ControllerNode(BenchNode):
         if stamp_ns:
             sent = now_ns(self)
             self._timing.delay(sent, sent - stamp_ns)
+            self._delays.add(sent - stamp_ns)
 
     def _neutral(self, t: int, reason: str, level: int, stamp_ns: int | None = None) -> None:
         self._publish(0.0, t if stamp_ns is None else stamp_ns)
@@ -471,7 +474,11 @@ class ControllerNode(BenchNode):
                        'interval_p95_ms': f'{figures["interval_p95"] * 1e3:.3f}',
                        'interval_max_ms': f'{figures["interval_max"] * 1e3:.3f}',
                        'delay_p50_ms': f'{figures["delay_p50"] * 1e3:.3f}',
-                       'delay_p95_ms': f'{figures["delay_p95"] * 1e3:.3f}'})
+                       'delay_p95_ms': f'{figures["delay_p95"] * 1e3:.3f}',
+                       # over every command since the last report, not the window
+                       'delay_p99_ms': f'{self._delays.quantile(0.99) * 1e3:.3f}',
+                       'delays_counted': str(self._delays.count)})
+        self._delays.reset()
         self._diagnostics.publish([messages.DiagnosticStatusData(
             level=level, name=f'{self.get_name()}: {self.axis}', message=message,
             hardware_id=self.axis, values=values)] + self.extra_statuses())
