@@ -78,7 +78,8 @@ def test_bench_ros_runs_the_graph_and_prints_its_figures():
     assert run['position']['interval_from_stamps_ms']['p50'] >= 1.0 - 1e-9   # plant's grid
     assert run['commands']['recorded'] > 100
     delays = run['sensor_to_command_ms']
-    assert delays['windows'] == 0 or 0.0 < delays['p50_median'] <= delays['p95_max'], delays
+    assert delays['windows'] == 0 or (
+        0.0 < delays['p50_median'] <= delays['p95_max'] and delays['p99_max'] > 0.0), delays
     assert run['plant_sim']['achieved_rate_hz_median'] > 0.0
     tracking = run['tracking']
     assert tracking['controller'] == 'smc_ff_sigmoid'
