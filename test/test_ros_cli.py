@@ -250,8 +250,11 @@ def sim_bench(bench: Bench) -> Bench:
 
 def test_pkg_executables_lists_the_six_nodes(ros2_cli: str, ros_package: str) -> None:
     # colcon installs every console script in lib/hydroservo_ros, the `hydroservo` command
-    # too; a pip install gets the six node scripts only
+    # too; a pip install gets the six node scripts and sim_graph (the composed graph) only
     extra = {'hydroservo'}
+    assert 'sim_graph' in {entry.split()[-1] for entry in
+                           ros2('pkg', 'executables', PACKAGE).stdout.splitlines() if entry}
+    extra.add('sim_graph')
     result = ros2('pkg', 'executables', PACKAGE)
     assert result.returncode == 0, result.stderr
     listed = [line.split() for line in result.stdout.splitlines() if line.strip()]
