@@ -57,7 +57,8 @@ def _load_sim_launch():
 
 sim = _load_sim_launch()
 
-ARGUMENTS = sim.ARGUMENTS + (
+# process:=composed is the simulated bench's (sim_graph builds plant_sim too): not here.
+ARGUMENTS = tuple(a for a in sim.ARGUMENTS if a[0] != 'process') + (
     ('bridge_params', '', 'can_bridge parameter file (empty: <config_dir>/can_bridge.yaml)'),
     ('interface', '', "python-can interface of the bus (empty: the bridge file's)"),
     ('channel', '', "CAN channel, e.g. can1 (empty: the bridge file's)"),
@@ -77,7 +78,7 @@ def bridge_parameters(context, params_file: str):
     overrides = {name: value for name, value in overrides.items() if value}
     if not overrides:
         return params_file
-    params = sim.node_parameters(params_file, 'can_bridge', overrides)
+    params = sim.graph.node_parameters(params_file, 'can_bridge', overrides)
     dbc = params.get('dbc_file', '')
     local = os.path.join(os.path.dirname(os.path.abspath(params_file)), dbc)
     if dbc and not os.path.isabs(dbc) and os.path.exists(local):

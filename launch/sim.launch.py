@@ -149,6 +149,20 @@ def controller_params(context) -> str:
     return LaunchConfiguration('controller_params').perform(context).strip()
 
 
+def spec_nodes(specs) -> list:
+    """Return one launch_ros ``Node`` per :class:`hydroservo_ros.graph.NodeSpec`."""
+    return [Node(package=PACKAGE, executable=spec.executable, name=spec.name, output='screen',
+                 parameters=list(spec.parameters))
+            for spec in specs]
+
+
+def controller_actions(context, directory: str) -> list:
+    """Return the reference(s) and controller(s) alone (rig.launch.py: the bus is the plant)."""
+    choices = graph_choices(context)
+    return spec_nodes(graph.controller_specs(directory, controller_params=controller_params(
+        context), **choices))
+
+
 def graph_actions(context, directory: str) -> list:
     """Return plant_sim, the reference(s) and the controller(s), as one or several processes.
 
@@ -167,9 +181,7 @@ def graph_actions(context, directory: str) -> list:
         # every node in it (global arguments); sim_graph gives each node its own.
         return [Node(package=PACKAGE, executable='sim_graph', output='screen',
                      arguments=arguments)]
-    return [Node(package=PACKAGE, executable=spec.executable, name=spec.name, output='screen',
-                 parameters=list(spec.parameters))
-            for spec in graph.sim_specs(directory, controller_params=extra, **choices)]
+    return spec_nodes(graph.sim_specs(directory, controller_params=extra, **choices))
 
 
 def _setup(context, *args, **kwargs) -> list:
