@@ -182,7 +182,7 @@ def test_sim_launch_clock_lockstep_equals_the_in_process_run(ros_package, ros2_c
         'record': 'true', 'recorder': 'node', 'bag': str(bag), 'config_dir': str(CONFIG)})
     run.wait_for('lockstep on /clock, waiting for the commands of compression', timeout=240.0)
     run.wait_for('[linear_controller]: linear controller on axis compression', timeout=240.0)
-    time.sleep(6.0)
+    time.sleep(10.0)
     code = run.stop()
     output = run.output()
     assert code == 0, f'ros2 launch exited with {code}\n{output[-4000:]}'
@@ -190,7 +190,7 @@ def test_sim_launch_clock_lockstep_equals_the_in_process_run(ros_package, ros2_c
     rec = read_bag(bag).axes['compression']
     period = 1e-3
     k = np.rint(np.asarray(rec.t) / period).astype(int)
-    assert k[-1] * period >= 1.2, f'only {k[-1] * period:.2f} s simulated in 6 s'
+    assert k[-1] * period >= 2.0, f'only {k[-1] * period:.2f} s simulated in 10 s'
     # From the first recorded sample on (the recorder may start after the plant), in order;
     # its best-effort readers may lose a sample when it lags.
     assert (np.diff(k) > 0).all() and k.size >= 0.9 * (k[-1] - k[0] + 1), (k.size, k[:3])
