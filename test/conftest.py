@@ -53,6 +53,9 @@ if 'rclpy' in sys.modules:  # pragma: no cover - a plugin imported it before the
     raise RuntimeError('rclpy was imported before test/conftest.py set the DDS environment')
 
 
+_crash_file: Any = None
+
+
 def pytest_addoption(parser: pytest.Parser) -> None:
     """Add ``--slow``: also run the tests marked slow (CI and the README's test command do)."""
     parser.addoption('--slow', action='store_true', default=False,
@@ -60,8 +63,22 @@ def pytest_addoption(parser: pytest.Parser) -> None:
                           'runs; about 3/4 of the time); without it they are deselected')
 
 
+@pytest.hookimpl(trylast=True)
 def pytest_configure(config: pytest.Config) -> None:
-    """Register the marks: ament_lint_auto's names and ``slow``."""
+    """Register the marks: ament_lint_auto's names and ``slow``; a crash dump file for CI.
+
+    With $HYDROSERVO_TEST_TRACE set (CI), a segfault of the pytest process writes every
+    thread's Python stack to ``$HYDROSERVO_TEST_TRACE.crash``: pytest's own faulthandler
+    writes to stderr, which its fd capture holds in a temporary file that dies with the
+    process (a crash in a node test printed no stack in CI). After pytest's plugin, which
+    would take the handler back.
+    """
+    path = os.environ.get('HYDROSERVO_TEST_TRACE')
+    if path:
+        import faulthandler
+        global _crash_file
+        _crash_file = open(path + '.crash', 'w', encoding='utf-8')  # noqa: SIM115 - session
+        faulthandler.enable(file=_crash_file, all_threads=True)
     for mark in ('linter', 'flake8', 'pep257', 'copyright'):
         config.addinivalue_line('markers', f'{mark}: ament {mark} test')
     config.addinivalue_line('markers', 'slow: a test of 3 s or more (process graphs, reference '
