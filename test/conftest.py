@@ -57,10 +57,14 @@ _crash_file: Any = None
 
 
 def pytest_addoption(parser: pytest.Parser) -> None:
-    """Add ``--slow``: also run the tests marked slow (CI and the README's test command do)."""
+    """Add ``--slow`` (CI and the README's test command give it) and ``--realtime``."""
     parser.addoption('--slow', action='store_true', default=False,
                      help='also run the tests marked slow (process graphs, numerical reference '
                           'runs; about 3/4 of the time); without it they are deselected')
+    parser.addoption('--realtime', action='store_true', default=False,
+                     help='also run the tests marked realtime: the 1 kHz graph as real '
+                          'processes, which hold only on a quiet machine that keeps the rate '
+                          '(bench --ros measures it); without it they are deselected')
 
 
 @pytest.hookimpl(trylast=True)
@@ -83,16 +87,29 @@ def pytest_configure(config: pytest.Config) -> None:
         config.addinivalue_line('markers', f'{mark}: ament {mark} test')
     config.addinivalue_line('markers', 'slow: a test of 3 s or more (process graphs, reference '
                                        'runs); deselected unless --slow is given')
+    config.addinivalue_line('markers', 'realtime: needs a machine that keeps the 1 kHz graph '
+                                       'as real processes; deselected unless --realtime')
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    """Deselect the tests marked slow unless ``--slow`` (or ``-m`` naming them) is given."""
-    if config.getoption('--slow') or 'slow' in (config.getoption('-m') or ''):
-        return
-    slow = [item for item in items if item.get_closest_marker('slow')]
-    if slow:
-        config.hook.pytest_deselected(items=slow)
-        items[:] = [item for item in items if not item.get_closest_marker('slow')]
+    """Deselect the tests marked slow or realtime unless their option (or ``-m``) asks for them.
+
+    A realtime test is kept by ``--realtime`` alone (it is slow too); ``--slow`` does not.
+    """
+    expression = config.getoption('-m') or ''
+
+    def wanted(mark: str) -> bool:
+        return bool(config.getoption(f'--{mark}')) or mark in expression
+
+    def kept(item: pytest.Item) -> bool:
+        if item.get_closest_marker('realtime'):
+            return wanted('realtime')
+        return wanted('slow') or not item.get_closest_marker('slow')
+
+    dropped = [item for item in items if not kept(item)]
+    if dropped:
+        config.hook.pytest_deselected(items=dropped)
+        items[:] = [item for item in items if kept(item)]
 
 
 def pytest_runtest_logstart(nodeid: str, location: Any) -> None:

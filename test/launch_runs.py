@@ -113,13 +113,15 @@ def _edit(path: Path, node: str, change: Callable[[dict], None]) -> None:
 
 
 def write_config(directory: Path, rate: float, reference_rate: float,
-                 stale_timeout: float, start_delay: float | None = None) -> Path:
+                 stale_timeout: float, start_delay: float | None = None,
+                 **controller: Any) -> Path:
     """Copy config/ to ``directory`` with the bench running at ``rate`` [Hz].
 
     plant_sim samples and publishes at ``rate`` (bench ``simulation.sensor_rate``), both
     controllers are discretized with ``control_period = 1 / rate`` and consider an input
     stale after ``stale_timeout`` [s], the reference publishes at ``reference_rate`` and, if
-    given, holds its offset ``start_delay`` [s] before the profile moves.
+    given, holds its offset ``start_delay`` [s] before the profile moves. ``controller``:
+    more parameters of both controllers (e.g. ``timing_max_delay=10.0``).
     """
     shutil.copytree(ROOT / 'config', directory)
     _edit(directory / 'bench.yaml', 'plant_sim',
@@ -132,7 +134,8 @@ def write_config(directory: Path, rate: float, reference_rate: float,
     _edit(directory / 'reference.yaml', 'reference', reference)
     for node in ('linear_controller', 'smc_controller'):
         _edit(directory / f'{node}.yaml', node,
-              lambda p: p.update(control_period=1.0 / rate, stale_timeout=float(stale_timeout)))
+              lambda p: p.update(control_period=1.0 / rate, stale_timeout=float(stale_timeout),
+                                 **controller))
     return directory
 
 

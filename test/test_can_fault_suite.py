@@ -91,6 +91,11 @@ BOUNDS = {'controller_stopped': WATCHDOG_BOUND, 'controller_killed': WATCHDOG_BO
 #: fault whether the issue's own bound held (``strict_missed``).
 LATENCY_ALLOWANCE = 0.010       # s, on the first neutral frame and on the sensor-loss entry
 RECOVERY_ALLOWANCE = 1.0        # s, on control coming back
+#: Smallest steady command frame rate, as a fraction of the configured one: frames flow.
+MIN_FLOW = 0.25
+#: Smallest command frame rate during the garbage burst, as a fraction of the steady rate
+#: (CI, on a slow machine: 393 against 473 Hz, 0.83; quiet runs 0.95-1.0).
+GARBAGE_RATE_RATIO = 0.7
 _READY = re.compile(r'^\[INFO\] \[(\d+\.\d+)\] \[smc_controller\]: .* publishes '
                     r'/compression/valve_cmd', re.MULTILINE)
 
@@ -299,10 +304,12 @@ def suite(netns_module: str, tmp_path_factory: pytest.TempPathFactory) -> dict[s
 def test_graph_comes_up_and_commands_flow(suite):
     result, metrics = suite['result'], suite['metrics']
     assert result['bridge_up'] and result.get('control_at') is not None, suite['report']
-    # not a criterion of the issue, a sanity check of the measurement: the bridge sends at
-    # its command rate (500 Hz). Neutral frames in the steady window (a rig or bridge stalled
-    # for more than sensor_timeout on a loaded machine) are reported, not judged here.
-    assert metrics['steady']['rate_hz'] > 0.8 / PERIOD, suite['report']
+    # Not a criterion of the issue, a sanity check of the measurement: command frames flow
+    # in the steady window. Its rate is reported, not judged against the configured 500 Hz:
+    # a slow or loaded machine sends fewer (CI's sent 470; bench --ros --rig measures it).
+    # Neutral frames in that window (a rig or bridge stalled for more than sensor_timeout)
+    # are reported, not judged here.
+    assert metrics['steady']['rate_hz'] > MIN_FLOW / PERIOD, suite['report']
 
 
 @pytest.mark.parametrize('fault', sorted(BOUNDS))
@@ -344,7 +351,10 @@ def test_garbage_frames_are_counted_and_rejected(suite):
     sent, before, after = rec['sent'], rec['counts_before'], rec['counts_after']
     delta = {k: after.get(k, 0) - before.get(k, 0) for k in after}
     report = f'sent {sent}, bridge counters {delta}\n{suite["report"]}'
-    assert m['neutral_frames'] == 0 and m['rate_hz'] > 0.8 / PERIOD, report
+    # Garbage costs the bridge no command frame: the rate in the window is that of the steady
+    # window of the same run (within GARBAGE_RATE_RATIO), whatever the machine's speed.
+    steady = suite['metrics']['steady']['rate_hz']
+    assert m['neutral_frames'] == 0 and m['rate_hz'] > GARBAGE_RATE_RATIO * steady, report
     for kind in ('unknown_id', 'bad_dlc', 'bad_checksum'):
         assert delta[kind] == sent[kind] > 0, (kind, report)
     counter = delta['counter_repeated'] + delta['counter_stale'] + delta['counter_resync']

@@ -80,6 +80,11 @@ START_DELAY = 3.0       # s, profile.start_delay written into the run's referenc
 #: graph / lockstep bounds: (low, high where the graph kept its rate, high otherwise)
 MAX_RATIO = (1 / 2, 2.0, 7.0)
 RMS_RATIO = (1 / 2, 2.0, 5.0)
+#: s of simulated time the clock:=lockstep run records (on /clock) before it is stopped
+LOCKSTEP_SIMULATED = 2.0
+#: the same for process:=composed (its recorder, lagging on a loaded machine, lost up to
+#: half of the samples of 2 s)
+COMPOSED_SIMULATED = 3.0
 
 
 # One pair (each pair costs about 20 s of CI). The sliding-mode law on both axes through
@@ -164,9 +169,40 @@ def test_sim_launch_drives_both_axes(ros_package, ros2_cli, processes, tmp_path)
         assert np.count_nonzero(u) > 0.3 * u.size, f'{axis}: the controller hardly commanded'
 
 
+def _until_simulated(run, seconds, timeout=240.0):
+    """Wait until the launch's /clock reaches ``seconds``; return None, or what went wrong.
+
+    The probe joins the launch's ROS domain (:attr:`LaunchRun.env`) for the wait only.
+    """
+    import os
+
+    from hydroservo_ros.nodes.common import CLOCK_QOS, stamp_ns
+    from ros_harness import RosGraph
+    from rosgraph_msgs.msg import Clock
+    previous = os.environ['ROS_DOMAIN_ID']
+    os.environ['ROS_DOMAIN_ID'] = run.env['ROS_DOMAIN_ID']      # read by rclpy.init
+    try:
+        ros = RosGraph()
+    finally:
+        os.environ['ROS_DOMAIN_ID'] = previous
+    try:
+        clock = ros.collect('/clock', Clock, CLOCK_QOS)
+        if ros.spin_until(lambda: bool(clock) and stamp_ns(clock[-1].clock) >= seconds * 1e9,
+                          timeout):
+            return None
+        last = stamp_ns(clock[-1].clock) * 1e-9 if clock else None
+        return f'/clock at {last} s after {timeout} s'
+    finally:
+        ros.close()
+
+
 def test_sim_launch_clock_lockstep_equals_the_in_process_run(ros_package, ros2_cli, processes,
                                                              tmp_path):
-    """``clock:=lockstep``: the recorded bag equals the in-process run, sample by sample."""
+    """``clock:=lockstep``: the recorded bag equals the in-process run, sample by sample.
+
+    The graph runs until the probe sees ``LOCKSTEP_SIMULATED`` s on /clock, however long the
+    machine takes (a slow one: 1.5 s simulated in 10 s of wall time).
+    """
     from hydroservo_ros.control.registry import make_controller
     from hydroservo_ros.experiment.bag import read_bag
     from hydroservo_ros.experiment.profiles import ProfileParams
@@ -182,7 +218,7 @@ def test_sim_launch_clock_lockstep_equals_the_in_process_run(ros_package, ros2_c
         'record': 'true', 'recorder': 'node', 'bag': str(bag), 'config_dir': str(CONFIG)})
     run.wait_for('lockstep on /clock, waiting for the commands of compression', timeout=240.0)
     run.wait_for('[linear_controller]: linear controller on axis compression', timeout=240.0)
-    time.sleep(10.0)
+    simulated = _until_simulated(run, LOCKSTEP_SIMULATED)
     code = run.stop()
     output = run.output()
     assert code == 0, f'ros2 launch exited with {code}\n{output[-4000:]}'
@@ -190,7 +226,8 @@ def test_sim_launch_clock_lockstep_equals_the_in_process_run(ros_package, ros2_c
     rec = read_bag(bag).axes['compression']
     period = 1e-3
     k = np.rint(np.asarray(rec.t) / period).astype(int)
-    assert k[-1] * period >= 2.0, f'only {k[-1] * period:.2f} s simulated in 10 s'
+    assert simulated is None, simulated
+    assert k[-1] * period >= LOCKSTEP_SIMULATED - 0.1, f'{k[-1] * period:.2f} s recorded'
     # From the first recorded sample on (the recorder may start after the plant), in order;
     # its best-effort readers may lose a sample when it lags.
     assert (np.diff(k) > 0).all() and k.size >= 0.9 * (k[-1] - k[0] + 1), (k.size, k[:3])
@@ -224,7 +261,7 @@ def test_sim_launch_composed_lockstep_equals_the_in_process_run(ros_package, ros
         'config_dir': str(CONFIG)})
     run.wait_for('executor events: spinning EventsExecutor with reference, smc_controller, '
                  'plant_sim', timeout=240.0)
-    time.sleep(4.0)
+    simulated = _until_simulated(run, COMPOSED_SIMULATED)
     code = run.stop()
     output = run.output()
     assert code == 0, f'ros2 launch exited with {code}\n{output[-4000:]}'
@@ -233,6 +270,7 @@ def test_sim_launch_composed_lockstep_equals_the_in_process_run(ros_package, ros
     assert output.count('process started with pid') == 2, output[-4000:]
     for node in ('plant_sim', 'reference', 'smc_controller'):
         assert f'[{node}]' in output, node
+    assert simulated is None, simulated
     figures = lockstep_figures(bag, CONFIG, 'smc', 'compression', 1e-3, '')
     # From the first recorded sample to the last the nodes answered (the last 50: stopped).
     assert figures['samples_recorded'] > 1000, figures

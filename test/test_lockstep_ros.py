@@ -14,22 +14,30 @@
 
 """Lockstep over ROS equals the in-process lockstep run (issue 10 item 3).
 
-One graph of real processes on real rclpy, every node with ``clock_mode: lockstep`` and
-use_sim_time: plant_sim (both axes controlled, publishing /clock), a reference per axis, the
-sliding-mode controller (sigmoid variant, the shipped file) on the compression axis and the
-linear controller (the shipped file) on the traction axis, and the recorder. It runs until
-``DURATION`` s of simulated time are recorded; then every process is stopped with SIGINT.
+Two graphs, each on real rclpy with every node in ``clock_mode: lockstep`` and use_sim_time:
+the composed graph (``python -m hydroservo_ros.nodes.sim_graph --axis both``: plant_sim
+publishing /clock, a reference and a controller per axis, the shipped files) and the
+recorder, a process of its own. One graph runs the sliding-mode controller (sigmoid variant),
+the other the linear controller, on both axes; plant_sim ends each run at ``DURATION`` s of
+simulated time (``lockstep_end_time``), then SIGINT stops the processes.
 
 The bag's measured positions and valve commands, at each recorded sample stamp (the
-recorder's best-effort readers may lose a few under load), are compared with
+recorder's best-effort readers may lose a few under load, and it may miss the first samples
+while discovery matches it), are compared with
 :func:`hydroservo_ros.experiment.runner.run_axis` on the same bench, controller file and
 profile: max |dx| below 1e-9 m (the issue's bound) over the ``DURATION`` s, and the commands
 within 1e-9 too. What the lockstep gate counted (neutral periods, late or invalid answers) is
 read from plant_sim's /diagnostics in the bag: all zero. The speed (simulated s per wall s)
 is printed, not asserted (``bench --ros`` measures it).
+
+Why composed: the same nodes as separate processes run the 10 s at 0.13-0.2 simulated s per
+wall s on a loaded 2-core machine (79 s of CI for this module); composed, about 1. The
+separate processes in lockstep are checked through sim.launch.py ``clock:=lockstep``
+(test_launch_sim.py) and by ``bench --ros`` (test_ros_benchmark.py), over shorter runs.
 """
 
 import signal
+import sys
 import time
 
 from hydroservo_ros import messages, topics
@@ -43,7 +51,6 @@ from hydroservo_ros.params import from_mapping, read_ros_params
 from node_checks import CONFIG, ros_args
 import numpy as np
 import pytest
-import yaml
 
 pytestmark = pytest.mark.slow
 
@@ -51,32 +58,29 @@ pytest.importorskip('rclpy')
 
 DURATION = 10.0      # s of simulated time compared
 PERIOD = 1.0e-3      # the bench's sensor period (config/bench.yaml: 1 kHz)
-LAWS = {'compression': ('smc_controller', 'smc_ff_sigmoid'),
-        'traction': ('linear_controller', 'linear')}
-LOCKSTEP = {'clock_mode': 'lockstep', 'use_sim_time': True}
+#: the graph's --controller -> (the node's executable, the catalog name of its shipped file)
+LAWS = {'smc': ('smc_controller', 'smc_ff_sigmoid'),
+        'linear': ('linear_controller', 'linear')}
+AXES = ('compression', 'traction')
 NS = 1_000_000_000
 
 
-def _reference_file(tmp, name):
-    """config/reference.yaml with its section renamed ``name`` (a second reference node)."""
-    section = yaml.safe_load((CONFIG / 'reference.yaml').read_text())['reference']
-    path = tmp / f'{name}.yaml'
-    path.write_text(yaml.safe_dump({name: section}))
-    return path
-
-
 @pytest.fixture(scope='module')
-def lockstep_run(tmp_path_factory):
-    """Run the lockstep graph for DURATION s of simulated time; yield the bag and the logs."""
+def lockstep_runs(tmp_path_factory):
+    """Run each lockstep graph for DURATION s of simulated time; yield the bags and logs."""
     from ros_harness import private_domain, RosGraph
     tmp = tmp_path_factory.mktemp('lockstep_ros')
-    procs = {}
-    with private_domain():     # another session's plant must not join this graph
+    end = tmp / 'end.yaml'
+    end.write_text(f'plant_sim:\n  ros__parameters:\n    lockstep_end_time: {DURATION!r}\n')
+    runs, procs = {}, []
+    with private_domain():     # another session's plant must not join these graphs
         ros = RosGraph()
         try:
-            yield _run(ros, tmp, procs)
+            for controller in LAWS:
+                runs[controller] = _run(ros, tmp / controller, end, controller, procs)
+            yield runs
         finally:
-            for proc in procs.values():
+            for proc in procs:
                 proc.close()
             ros.close()
 
@@ -85,75 +89,66 @@ def _logs(procs, tail):
     return '\n'.join(f'--- {p.argv[0]}\n{p.output()[-tail:]}' for p in procs.values())
 
 
-def _run(ros, tmp, procs):
-    """Start the graph (recorder first), wait for DURATION s simulated, stop it (SIGINT)."""
+def _run(ros, tmp, end, controller, started):
+    """Start the recorder, then the composed graph; wait for its end; stop both (SIGINT)."""
     from ros_harness import NodeProcess
-    from sensor_msgs.msg import JointState
     bag = tmp / 'bag'
-    positions = {axis: ros.collect(topics.position(axis), JointState) for axis in LAWS}
+    procs = {}
 
-    def start(name, *args, executable=None):
-        procs[name] = NodeProcess([executable or name, *args], log_dir=tmp / 'proc')
+    def start(name, *argv):
+        procs[name] = NodeProcess(list(argv), log_dir=tmp / 'proc')
+        started.append(procs[name])
+        return procs[name]
 
-    def simulated():
-        stamps = [m[-1].header.stamp for m in positions.values() if m]
-        return min(s.sec + s.nanosec / NS for s in stamps) if len(stamps) == len(LAWS) else 0
-
-    start('recorder', *ros_args(CONFIG / 'recorder.yaml', output=str(bag), use_sim_time=True))
-    assert ros.spin_until(lambda: 'recording' in procs['recorder'].output(), 60.0)
-    start('plant_sim', *ros_args(CONFIG / 'bench.yaml', CONFIG / 'plant_sim.yaml', **LOCKSTEP))
-    start('reference', *ros_args(CONFIG / 'reference.yaml', **LOCKSTEP))
-    start('reference_traction', *ros_args(_reference_file(tmp, 'reference_traction'),
-                                          axis='traction', **LOCKSTEP),
-          '-r', '__node:=reference_traction', executable='reference')
-    # The plant holds sample 0 (published again every second) until the controllers answer:
-    # the controllers start once the probe has it and the recorder had time to match too
-    # (started together, a CI run's recorder missed the first 0.28 s).
-    assert ros.spin_until(lambda: all(positions.values()), 120.0), _logs(procs, 2000)
-    ros.spin_for(3.0)
-    for axis, (executable, _) in LAWS.items():
-        start(executable, *ros_args(CONFIG / f'{executable}.yaml', axis=axis, **LOCKSTEP))
-    assert ros.spin_until(lambda: simulated() > 0.0, 180.0), _logs(procs, 2000)
-    wall, sim = time.monotonic(), simulated()
-    finished = ros.spin_until(lambda: simulated() >= DURATION + 0.05, 600.0)
-    speed = (simulated() - sim) / (time.monotonic() - wall)
-    print(f'lockstep over ROS: {speed:.3f} simulated s per wall s (both axes, 6 nodes)')
+    recorder = start('recorder', 'recorder',
+                     *ros_args(CONFIG / 'recorder.yaml', output=str(bag), use_sim_time=True))
+    assert ros.spin_until(lambda: 'recording' in recorder.output(), 60.0), _logs(procs, 2000)
+    wall = time.monotonic()
+    graph = start('sim_graph', sys.executable, '-m', 'hydroservo_ros.nodes.sim_graph',
+                  '--axis', 'both', '--controller', controller, '--clock', 'lockstep',
+                  '--config-dir', str(CONFIG), '--ros-args', '--params-file', str(end))
+    finished = ros.spin_until(lambda: 'lockstep: end of run' in graph.output(), 600.0)
+    speed = DURATION / (time.monotonic() - wall)
+    print(f'lockstep over ROS, {controller}: {speed:.3f} simulated s per wall s (both axes, '
+          'start-up included)')
+    # the recorder takes the last samples, and a plant_sim report past the end (1 s)
+    ros.spin_for(1.5)
     codes = {name: procs[name].stop(signal.SIGINT, timeout=30.0)
-             for name in ('reference', 'reference_traction', 'smc_controller',
-                          'linear_controller', 'plant_sim', 'recorder')}
+             for name in ('sim_graph', 'recorder')}
     logs = _logs(procs, 3000)
     assert finished, f'the lockstep graph did not reach {DURATION} s\n{logs}'
     return {'bag': bag, 'codes': codes, 'logs': logs}
 
 
-def _offline(axis):
+def _offline(controller, axis):
     bench = load_bench(CONFIG / 'bench.yaml')
     profile = from_mapping(ProfileParams,
                            read_ros_params(CONFIG / 'reference.yaml', 'reference')['profile'])
-    executable, catalog = LAWS[axis]
+    executable, catalog = LAWS[controller]
     law = make_controller(catalog, bench, axis, CONFIG / f'{executable}.yaml', PERIOD)
     return run_axis(bench, axis, law, profile, DURATION + PERIOD, PERIOD)
 
 
-@pytest.mark.parametrize('axis', list(LAWS))
-def test_the_bag_equals_the_in_process_lockstep_run(lockstep_run, axis):
-    rec = read_bag(lockstep_run['bag']).axes[axis]
-    offline = _offline(axis)
+@pytest.mark.parametrize('controller, axis', [(c, a) for c in LAWS for a in AXES])
+def test_the_bag_equals_the_in_process_lockstep_run(lockstep_runs, controller, axis):
+    bag = lockstep_runs[controller]['bag']
+    rec = read_bag(bag).axes[axis]
+    offline = _offline(controller, axis)
     k = np.rint(np.asarray(rec.t) / PERIOD).astype(int)   # the sample index of each row
     assert np.allclose(rec.t, k * PERIOD, rtol=0.0, atol=1e-12)   # stamps on the grid
     inside = k < offline.t.size
     k = k[inside]
-    # The recorder started first and the plant waits for the controllers, but the recorder
-    # loses messages when it lags (its Python callbacks take 14 topics per sample): 67 of
-    # 10001 positions once on a loaded machine. The loop does not: the plant waits.
-    assert (np.diff(k) > 0).all() and k[0] == 0
+    # The recorder loses messages when it lags (its Python callbacks take 14 topics per
+    # sample: 67 of 10001 positions once on a loaded machine) and may miss the first ones
+    # while discovery matches it with the graph. The loop does not: the plant waits.
+    assert (np.diff(k) > 0).all() and k[-1] == offline.t.size - 1, (k[:3], k[-3:])
     assert k.size >= 0.75 * offline.t.size, (k.size, offline.t.size)
     x_bag, x_off = rec.measurement[inside, 0], offline.measurement[k, 0]
     assert np.ptp(x_off) > 0.05                                   # the sine moved the axis
     assert np.max(np.abs(x_bag - x_off)) < 1e-9, np.max(np.abs(x_bag - x_off))
     # Commands as recorded, at their own stamps (a row's held command is the one before
     # when the recorder lost the sample's own; the positions prove what the plant applied).
-    stamps, u_bag = recorded_commands(lockstep_run['bag'], axis)
+    stamps, u_bag = recorded_commands(bag, axis)
     j = np.rint(stamps / (PERIOD * NS)).astype(int)
     keep = j < offline.t.size - 1      # not the last: the final neutral carries its stamp
     # (a reliable keep-last-10 reader that lags loses the oldest: 8957 of 10001 in a CI run)
@@ -161,7 +156,7 @@ def test_the_bag_equals_the_in_process_lockstep_run(lockstep_run, axis):
     u_off = offline.command[j[keep]]
     assert np.count_nonzero(u_off) > 0.9 * u_off.size
     assert np.max(np.abs(u_bag[keep] - u_off)) < 1e-9, np.max(np.abs(u_bag[keep] - u_off))
-    assert rec.controller == LAWS[axis][1]
+    assert rec.controller == LAWS[controller][1]
 
 
 def _plant_statuses(bag):
@@ -177,18 +172,18 @@ def _plant_statuses(bag):
     return out
 
 
-def test_the_gate_counted_nothing_and_every_node_exited_cleanly(lockstep_run):
-    assert lockstep_run['codes'] == dict.fromkeys(lockstep_run['codes'], 0), \
-        lockstep_run['logs']
-    assert 'Traceback' not in lockstep_run['logs']
-    # The first report past DURATION: what happened once the nodes were stopped is not
-    # counted (a controller's final neutral answers the open sample; then nobody answers).
-    reports = [v for v in _plant_statuses(lockstep_run['bag'])
+@pytest.mark.parametrize('controller', list(LAWS))
+def test_the_gate_counted_nothing_and_every_node_exited_cleanly(lockstep_runs, controller):
+    run = lockstep_runs[controller]
+    assert run['codes'] == dict.fromkeys(run['codes'], 0), run['logs']
+    assert 'Traceback' not in run['logs']
+    # A report of the end (plant_sim holds the last sample): the gate's counts over the run.
+    reports = [v for v in _plant_statuses(run['bag'])
                if float(v['simulated_time_s']) >= DURATION]
-    assert reports, 'no plant_sim status past the compared window in the bag'
+    assert reports, 'no plant_sim status of the end of the run in the bag'
     values = reports[0]
     assert values['clock_mode'] == 'lockstep' and values['lockstep_axes'] == \
         'compression,traction'
-    for axis in LAWS:
+    for axis in AXES:
         for key in ('neutral_periods', 'late_commands', 'invalid_commands'):
             assert values[f'{key}.{axis}'] == '0', values

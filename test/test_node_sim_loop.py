@@ -42,7 +42,9 @@ Checked:
   and the controller then holds the valve neutral, as it must. The sine starts
   ``HELD_START_DELAY`` s after the reference node, so such a stall mostly falls before it.
 
-Why the tracking is compared at ``HELD_RATE``, not at 1 kHz: on a 2-core machine the 1 kHz
+The 1 kHz run is marked ``realtime`` (``--realtime``): it needs a machine that keeps the rate
+(CI's 2 cores did not: the timing monitor held the valve neutral for the whole run, as it
+must). Why the tracking is compared at ``HELD_RATE``, not at 1 kHz: on a 2-core machine the 1 kHz
 graph does not keep its rate (a late tick of plant_sim integrates several periods and
 publishes once, the sliding-mode loop then runs at a fraction of its rate), and that loop is
 not the one the lockstep run computes. At 100 Hz the graph keeps its rate and tracks within
@@ -82,6 +84,9 @@ HELD_STALE_TIMEOUT = 0.05
 #: s the reference holds its offset before the sine starts (the shipped file: 1 s).
 HELD_START_DELAY = 3.0
 NS = 1_000_000_000
+#: The two runs; the shipped 1 kHz one only with --realtime: on a slow or loaded machine its
+#: controller holds the valve neutral (the timing monitor) and never resumes control.
+RUNS = [pytest.param('loop', marks=pytest.mark.realtime), 'held_loop']
 
 
 def _wait(ros, condition, timeout, what, procs):
@@ -196,7 +201,7 @@ def _loop_rate(bag, start_ns, end_ns):
     return len(pos), len(commands)
 
 
-@pytest.mark.parametrize('run', ['loop', 'held_loop'])
+@pytest.mark.parametrize('run', RUNS)
 def test_every_process_exits_cleanly_with_its_final_message(request, run):
     _check_exits(request.getfixturevalue(run))
 
@@ -239,7 +244,7 @@ def test_closed_loop_tracks_like_the_lockstep_run(held_loop):
     assert np.ptp(traction.position) <= 1.1 * creep + 1e-5, (np.ptp(traction.position), creep)
 
 
-@pytest.mark.parametrize('run', ['loop', 'held_loop'])
+@pytest.mark.parametrize('run', RUNS)
 def test_recorder_kept_every_sample_that_reached_it(request, run):
     """Every sample the plain subscriber got is in the bag, or DDS reported it lost.
 

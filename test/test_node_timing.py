@@ -18,9 +18,13 @@ In-process: smc_controller at a 10 ms control period, fed by the test's rig, run
 samples come every period, goes neutral with an ERROR naming the p95 interval when they come
 every 5 periods, and resumes once they are regular again for ``timing_recovery``.
 
-As processes: plant_sim, reference and smc_controller with their shipped files (1 kHz, the
-monitor on) while CPU hogs, two per core, take the machine: the monitor stops the loop, and
-the load stays within the profile's range plus ``ENVELOPE_MARGIN``, far from the end stops.
+As processes: plant_sim, reference and smc_controller with their shipped files (the monitor
+on) while CPU hogs, ``HOGS_PER_CORE`` per core, take the machine: the monitor stops the loop,
+and the load stays within the profile's range plus ``ENVELOPE_MARGIN``, far from the end
+stops. At the shipped 1 kHz only with ``--realtime`` (a slow machine never lets the 1 kHz
+loop take control before the hogs start: CI's did not); at ``OVERLOAD_RATE`` always, a rate
+such a machine holds until the hogs come (the hogs run niced at ``HOG_NICE`` where the test
+may raise their priority, as root).
 """
 
 import os
@@ -43,6 +47,10 @@ PERIOD = 0.01
 #: How far [m] the load may leave the profile's range under overload: half the way to the end
 #: stops, which are 0.15 m beyond it.
 ENVELOPE_MARGIN = 0.075
+#: Hz: the rate of the overload run that CI makes (the files' rates and control periods)
+OVERLOAD_RATE = 250.0
+HOGS_PER_CORE = 2
+HOG_NICE = -5
 TIMING = {'control_period': PERIOD, 'stale_timeout': 1.0, 'timing_window': 30.0,
           'timing_recovery': 0.3, 'diagnostics_period': 0.1}
 
@@ -103,17 +111,33 @@ def test_timing_parameters_are_validated(ros, tmp_path):
     assert node._timing.limits.max_interval == pytest.approx(4.0 * node._options.control_period)
 
 
+def _hog() -> subprocess.Popen:
+    """Start a busy loop, niced to HOG_NICE where allowed (root), else at the default."""
+    def nice() -> None:
+        try:
+            os.nice(HOG_NICE)
+        except PermissionError:
+            pass
+    return subprocess.Popen([sys.executable, '-c', 'while True: pass'], preexec_fn=nice)
+
+
 @pytest.mark.slow
-def test_an_overloaded_graph_never_drives_the_load_into_an_end_stop(ros, processes):
+@pytest.mark.parametrize('rate', [pytest.param(1000.0, marks=pytest.mark.realtime),
+                                  OVERLOAD_RATE])
+def test_an_overloaded_graph_never_drives_the_load_into_an_end_stop(ros, processes, tmp_path,
+                                                                    rate):
+    from launch_runs import write_config
     from sensor_msgs.msg import JointState
+    # (1 kHz: the shipped files as they are; else a copy at the rate, 50 periods stale)
+    config = (CONFIG if rate == 1000.0
+              else write_config(tmp_path / 'config', rate, rate, 50.0 / rate))
     positions = ros.collect(topics.position(AXIS), JointState)
-    plant = processes(['plant_sim', *ros_args(CONFIG / 'bench.yaml', CONFIG / 'plant_sim.yaml')])
-    controller = processes([NAME, *ros_args(YAML)])
-    reference = processes(['reference', *ros_args(CONFIG / 'reference.yaml')])
+    plant = processes(['plant_sim', *ros_args(config / 'bench.yaml', config / 'plant_sim.yaml')])
+    controller = processes([NAME, *ros_args(config / 'smc_controller.yaml')])
+    reference = processes(['reference', *ros_args(config / 'reference.yaml')])
     assert ros.spin_until(lambda: 'control resumed' in controller.output(), 120.0), \
         controller.output()[-3000:]
-    hogs = [subprocess.Popen([sys.executable, '-c', 'while True: pass'])
-            for _ in range(2 * (os.cpu_count() or 1))]
+    hogs = [_hog() for _ in range(HOGS_PER_CORE * (os.cpu_count() or 1))]
     try:
         ros.spin_for(8.0)
     finally:

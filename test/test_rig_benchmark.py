@@ -19,6 +19,10 @@ namespace of its own) and that what it prints adds up: every process exits 0, bo
 frame streams are there, and the burst is counted completely (the frames the listener got,
 the bridge rejected by reason, none dropped by the kernel). Skipped where the ``netns``
 fixture cannot make a namespace (no root, no iproute2, no python-can multicast extra).
+
+Marked ``realtime`` (``--realtime``): the benchmark starts its window when the 1 kHz
+controller has resumed control, which a slow or loaded machine never lets it do (CI's did
+not: its timing monitor held the valve neutral, and the benchmark stopped with that error).
 """
 
 import json
@@ -27,7 +31,7 @@ import sys
 
 import pytest
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.realtime]
 
 pytest.importorskip('rclpy', reason='needs real rclpy (ros-jazzy-rclpy)')
 

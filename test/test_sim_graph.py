@@ -22,8 +22,11 @@ DDS (the harness' probe) and its output:
   topic of the table, the controllers commanding; SIGINT or SIGTERM, with either executor,
   gives each controller's final neutral command and exit code 0 (the four runs at once,
   each in a ROS domain of its own, to save time). These runs use the shipped files at
-  100 Hz (:func:`launch_runs.write_config`): the test checks the process, not the 1 kHz
-  timing (``bench --ros --process composed`` measures that);
+  ``RATE`` with the timing monitor's limits widened to ``TIMING_LIMIT`` periods
+  (:func:`launch_runs.write_config`): the test checks the process, not its timing (four
+  graphs on two cores: a CI run's single-threaded graph never commanded, its p95 delay
+  71 ms against the 30 ms of 3 periods at 100 Hz; ``bench --ros --process composed``
+  measures the 1 kHz timing);
 - a bad parameter of one node fails the start-up in one line naming the node and the
   parameter (exit code 1), a bad option with argparse's exit code 2;
 - in lockstep, the positions and commands it publishes equal the in-process run
@@ -44,7 +47,8 @@ from ros_harness import CONFIG
 pytest.importorskip('rclpy', reason='needs real rclpy (ros-jazzy-rclpy)')
 
 MODULE = 'hydroservo_ros.nodes.sim_graph'
-RATE = 100.0          # Hz: the signal runs (plant, reference, control period)
+RATE = 50.0           # Hz: the signal runs (plant, reference, control period)
+TIMING_LIMIT = 25.0   # control periods: the timing monitor's limits there (interval, gap, delay)
 NS = 1_000_000_000
 SPUN = {'events': 'EventsExecutor', 'single': 'SingleThreadedExecutor'}
 AXES = ('compression', 'traction')
@@ -58,9 +62,11 @@ def sim_graph(processes, *args):
 
 @pytest.fixture(scope='module')
 def slow_config(tmp_path_factory):
-    """Return a copy of the shipped files at RATE, stale timeout 10 periods."""
+    """Return a copy of the shipped files at RATE, stale timeout 10 periods, wide timing."""
     from launch_runs import write_config
-    return write_config(tmp_path_factory.mktemp('sim_graph') / 'config', RATE, RATE, 0.1)
+    return write_config(tmp_path_factory.mktemp('sim_graph') / 'config', RATE, RATE,
+                        10.0 / RATE, timing_max_interval=TIMING_LIMIT,
+                        timing_max_delay=TIMING_LIMIT, timing_max_gap=TIMING_LIMIT)
 
 
 #: (executor, signal) of the four runs of the signal test.

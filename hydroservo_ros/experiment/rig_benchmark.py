@@ -464,7 +464,12 @@ def main(argv: list[str] | None = None) -> int:
     if not args.inside:
         return in_namespace(list(sys.argv[1:] if argv is None else argv))
     os.environ.setdefault('ROS_DOMAIN_ID', str(random.SystemRandom().randint(101, 200)))
-    print(json.dumps(measure(args), indent=2))
+    try:
+        figures = measure(args)
+    except RuntimeError as exc:     # the graph did not start, or never took control
+        print(f'bench --ros --rig: {exc}', file=sys.stderr)
+        return 2
+    print(json.dumps(figures, indent=2))
     return 0
 
 
