@@ -61,6 +61,10 @@ def pytest_addoption(parser: pytest.Parser) -> None:
     parser.addoption('--slow', action='store_true', default=False,
                      help='also run the tests marked slow (process graphs, numerical reference '
                           'runs; about 3/4 of the time); without it they are deselected')
+    parser.addoption('--extended', action='store_true', default=False,
+                     help='also run the tests marked extended: more variants of process '
+                          'tests whose mechanism a CI test covers (signal x executor pairs, '
+                          'a second launch or CLI verb); without it they are deselected')
     parser.addoption('--realtime', action='store_true', default=False,
                      help='also run the tests marked realtime: the 1 kHz graph as real '
                           'processes, which hold only on a quiet machine that keeps the rate '
@@ -89,12 +93,15 @@ def pytest_configure(config: pytest.Config) -> None:
                                        'runs); deselected unless --slow is given')
     config.addinivalue_line('markers', 'realtime: needs a machine that keeps the 1 kHz graph '
                                        'as real processes; deselected unless --realtime')
+    config.addinivalue_line('markers', 'extended: another variant of a process test that CI '
+                                       'covers; deselected unless --extended')
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    """Deselect the tests marked slow or realtime unless their option (or ``-m``) asks for them.
+    """Deselect the tests marked slow, extended or realtime unless their option (or ``-m``) asks.
 
-    A realtime test is kept by ``--realtime`` alone (it is slow too); ``--slow`` does not.
+    A realtime or extended test is kept by its own option alone (it is slow too): ``--slow``
+    (what CI gives) keeps neither.
     """
     expression = config.getoption('-m') or ''
 
@@ -102,8 +109,9 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
         return bool(config.getoption(f'--{mark}')) or mark in expression
 
     def kept(item: pytest.Item) -> bool:
-        if item.get_closest_marker('realtime'):
-            return wanted('realtime')
+        own = [m for m in ('realtime', 'extended') if item.get_closest_marker(m)]
+        if own:
+            return all(wanted(m) for m in own)
         return wanted('slow') or not item.get_closest_marker('slow')
 
     dropped = [item for item in items if not kept(item)]
@@ -139,8 +147,15 @@ def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
 # test through DDS only) and real node processes.
 
 @pytest.fixture
-def ros() -> Iterator[Any]:
-    """Yield a :class:`ros_harness.RosGraph` on real rclpy; destroyed after the test."""
+def ros(processes: Any) -> Iterator[Any]:
+    """Yield a :class:`ros_harness.RosGraph` on real rclpy; destroyed after the test.
+
+    It depends on ``processes`` so that it is destroyed first, while the test's node
+    processes still run. The pytest process crashed (SIGSEGV in rclpy's destroy_node, in
+    the rmw layer) in the teardown of two tests that leave a node process running: the
+    processes fixture had just killed it, and Fast DDS was removing its participant while
+    the probe's node was destroyed.
+    """
     from ros_harness import RosGraph
     graph = RosGraph()
     try:

@@ -21,16 +21,30 @@ test's probe node.
 """
 
 from pathlib import Path
+import signal
 import time
 from typing import Any, Iterable, Mapping
 
 from hydroservo_ros import topics
 from hydroservo_ros.model.measurement import AXES
 from hydroservo_ros.params import flatten_mapping, iter_specs, read_ros_params
+import pytest
 from ros_harness import CONFIG, ROOT, ros_args  # noqa: F401 - re-exported for the tests
 
 #: Topics every rclpy node has on its own (not part of the bench's table).
 BUILTIN_TOPICS = ('/parameter_events', '/rosout')
+
+
+#: (signal, executor) of the signal tests of a node process: each signal and each executor
+#: once in CI, the two other pairs with --extended (the shutdown path is one code path per
+#: executor; SIGINT and SIGTERM reach the same handler).
+SIGNAL_CASES = [
+    (signal.SIGINT, 'events'), (signal.SIGTERM, 'single'),
+    pytest.param(signal.SIGTERM, 'events', marks=pytest.mark.extended),
+    pytest.param(signal.SIGINT, 'single', marks=pytest.mark.extended),
+]
+#: executor parameter -> the class its start-up line names
+SPUN = {'events': 'EventsExecutor', 'single': 'SingleThreadedExecutor'}
 
 
 def yaml_values(path: Path, node_name: str) -> dict[str, Any]:

@@ -30,8 +30,9 @@ Two orderings of one control period T are run:
 * ``same_tick``: the command computed from the sample goes out in the same period (what
   run_axis does); only the DBC quantisation differs from the lockstep reference.
 
-Observed (20 s, smc_ff_sigmoid, default profile, 1 ms): lockstep 3.085 mm; same_tick
-3.090 mm (+0.2 %); ros_graph 3.158 mm (+2.4 %).
+Observed (10 s, max |e| over t >= 6 s, smc_ff_sigmoid, default profile, 1 ms): lockstep
+3.085 mm; same_tick 3.090 mm (+0.15 %); ros_graph 3.158 mm (+2.4 %), as over 20 s. CI runs
+``ros_graph``; ``same_tick`` with ``--extended``.
 """
 
 import dataclasses
@@ -55,7 +56,7 @@ pytestmark = pytest.mark.slow
 
 AXIS = 'compression'
 OTHER = 'traction'
-DURATION = 20.0
+DURATION = 10.0
 PERIOD = 1.0e-3
 WALL_LIMIT = 180.0          # s; the loop fails rather than run longer
 
@@ -110,7 +111,8 @@ def max_abs_error(t, ref, pos, t_start):
     return float(np.max(np.abs(ref[sel] - pos[sel])))
 
 
-@pytest.mark.parametrize('ordering', ['ros_graph', 'same_tick'])
+@pytest.mark.parametrize('ordering', ['ros_graph',
+                                      pytest.param('same_tick', marks=pytest.mark.extended)])
 def test_can_closed_loop_tracks_the_sine_like_the_lockstep_run(ordering):
     bench = load_bench()
     profile = ProfileParams()

@@ -72,6 +72,8 @@ from launch_runs import (CATALOG, check_clean_exits, compare_with_lockstep,  # n
 
 pytestmark = pytest.mark.slow
 
+AXES = ('compression', 'traction')
+
 RATE = 50.0             # Hz: plant samples, control period 1 / RATE
 REFERENCE_RATE = 100.0  # Hz
 STALE_TIMEOUT = 0.2     # s, 10 periods: a short stall of the loaded machine is no fault
@@ -133,6 +135,7 @@ def test_sim_launch_tracks_like_lockstep(ros_package, ros2_cli, processes, tmp_p
             f'interrupted: {interrupted or "no"}')
 
 
+@pytest.mark.extended     # axis:=both in CI: the clock:=lockstep launch test below
 def test_sim_launch_drives_both_axes(ros_package, ros2_cli, processes, tmp_path):
     """``axis:=both``: a reference and a controller per axis; each axis follows its step."""
     from hydroservo_ros.experiment.bag import read_bag
@@ -198,10 +201,11 @@ def _until_simulated(run, seconds, timeout=240.0):
 
 def test_sim_launch_clock_lockstep_equals_the_in_process_run(ros_package, ros2_cli, processes,
                                                              tmp_path):
-    """``clock:=lockstep``: the recorded bag equals the in-process run, sample by sample.
+    """``clock:=lockstep axis:=both``: the recorded bag equals the in-process run, per axis.
 
-    The graph runs until the probe sees ``LOCKSTEP_SIMULATED`` s on /clock, however long the
-    machine takes (a slow one: 1.5 s simulated in 10 s of wall time).
+    Six node processes (plant_sim, a reference and a linear controller per axis) and the
+    recorder. The graph runs until the probe sees ``LOCKSTEP_SIMULATED`` s on /clock, however
+    long the machine takes (a slow one: 1.5 s simulated in 10 s of wall time).
     """
     from hydroservo_ros.control.registry import make_controller
     from hydroservo_ros.experiment.bag import read_bag
@@ -214,39 +218,48 @@ def test_sim_launch_clock_lockstep_equals_the_in_process_run(ros_package, ros2_c
     import numpy as np
     bag = tmp_path / 'bag'
     run = LaunchRun(processes, 'sim.launch.py', {
-        'controller': 'linear', 'axis': 'compression', 'profile': 'sine', 'clock': 'lockstep',
+        'controller': 'linear', 'axis': 'both', 'profile': 'sine', 'clock': 'lockstep',
         'record': 'true', 'recorder': 'node', 'bag': str(bag), 'config_dir': str(CONFIG)})
-    run.wait_for('lockstep on /clock, waiting for the commands of compression', timeout=240.0)
-    run.wait_for('[linear_controller]: linear controller on axis compression', timeout=240.0)
+    run.wait_for('lockstep on /clock, waiting for the commands of compression, traction',
+                 timeout=240.0)
+    for axis in AXES:
+        run.wait_for(f'[linear_controller_{axis}]: linear controller on axis {axis}',
+                     timeout=240.0)
     simulated = _until_simulated(run, LOCKSTEP_SIMULATED)
     code = run.stop()
     output = run.output()
     assert code == 0, f'ros2 launch exited with {code}\n{output[-4000:]}'
     check_clean_exits(output, {'recorder', 'plant_sim', 'reference', 'linear_controller'})
-    rec = read_bag(bag).axes['compression']
-    period = 1e-3
-    k = np.rint(np.asarray(rec.t) / period).astype(int)
+    # Six processes (two references, two controllers), each reported its clean exit.
+    assert output.count('process started with pid') == 6, output[-4000:]
+    assert output.count('process has finished cleanly') == 6, output[-4000:]
     assert simulated is None, simulated
-    assert k[-1] * period >= LOCKSTEP_SIMULATED - 0.1, f'{k[-1] * period:.2f} s recorded'
-    # From the first recorded sample on (the recorder may start after the plant), in order;
-    # its best-effort readers may lose a sample when it lags.
-    assert (np.diff(k) > 0).all() and k.size >= 0.9 * (k[-1] - k[0] + 1), (k.size, k[:3])
+    record = read_bag(bag)
     bench = load_bench(CONFIG / 'bench.yaml')
     profile = from_mapping(ProfileParams,
                            read_ros_params(CONFIG / 'reference.yaml', 'reference')['profile'])
-    law = make_controller('linear', bench, 'compression', CONFIG / 'linear_controller.yaml',
-                          period)
-    offline = run_axis(bench, 'compression', law, profile, (k[-1] + 1) * period, period)
-    # The last rows: the nodes stopped (a final neutral, samples nobody answered in time).
-    inside = slice(0, k.size - 50)
-    dx = np.abs(rec.measurement[inside, 0] - offline.measurement[k[inside], 0])
-    # The commands at their own stamps (a lagging recorder may lose one: its row holds the
-    # one before; the positions prove what the plant applied).
-    stamps, u = recorded_commands(bag, 'compression')
-    j = np.rint(stamps / (period * 1e9)).astype(int)
-    mine = (j >= k[0]) & (j <= k[-1] - 50)
-    du = np.abs(u[mine] - offline.command[j[mine]])
-    assert mine.sum() > 1000 and dx.max() < 1e-9 and du.max() < 1e-9, (dx.max(), du.max())
+    period = 1e-3
+    for axis in AXES:
+        rec = record.axes[axis]
+        k = np.rint(np.asarray(rec.t) / period).astype(int)
+        assert k[-1] * period >= LOCKSTEP_SIMULATED - 0.1, f'{axis}: {k[-1] * period:.2f} s'
+        # From the first recorded sample on (the recorder may start after the plant), in
+        # order; its best-effort readers may lose a sample when it lags.
+        assert (np.diff(k) > 0).all() and k.size >= 0.9 * (k[-1] - k[0] + 1), (k.size, k[:3])
+        law = make_controller('linear', bench, axis, CONFIG / 'linear_controller.yaml',
+                              period)
+        offline = run_axis(bench, axis, law, profile, (k[-1] + 1) * period, period)
+        # The last rows: the nodes stopped (a final neutral, samples nobody answered in time).
+        inside = slice(0, k.size - 50)
+        dx = np.abs(rec.measurement[inside, 0] - offline.measurement[k[inside], 0])
+        # The commands at their own stamps (a lagging recorder may lose one: its row holds
+        # the one before; the positions prove what the plant applied).
+        stamps, u = recorded_commands(bag, axis)
+        j = np.rint(stamps / (period * 1e9)).astype(int)
+        mine = (j >= k[0]) & (j <= k[-1] - 50)
+        du = np.abs(u[mine] - offline.command[j[mine]])
+        assert mine.sum() > 1000 and dx.max() < 1e-9 and du.max() < 1e-9, \
+            (axis, dx.max(), du.max())
 
 
 def test_sim_launch_composed_lockstep_equals_the_in_process_run(ros_package, ros2_cli,

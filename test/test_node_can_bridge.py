@@ -31,7 +31,6 @@ import dataclasses
 import functools
 import math
 import re
-import signal
 import time
 import uuid
 
@@ -49,7 +48,7 @@ from hydroservo_ros.nodes.plant_sim import PlantSimNode
 from hydroservo_ros.params import flatten_mapping, ParameterError, read_ros_params
 from node_checks import (BUILTIN_TOPICS, check_endpoints, check_parameters,
                          collect_diagnostics, CONFIG, diagnostics_levels, LifecycleClient,
-                         valve_command)
+                         SIGNAL_CASES, SPUN, valve_command)
 import pytest
 from rclpy.lifecycle import LifecyclePublisher
 from sensor_msgs.msg import JointState
@@ -733,11 +732,9 @@ def test_threaded_receive_hands_samples_to_the_executor(ros, tmp_path):
 # -- the process: SIGINT and SIGTERM --------------------------------------------------------------
 
 @pytest.mark.slow
-@pytest.mark.parametrize('executor, spun', [('events', 'EventsExecutor'),
-                                            ('single', 'SingleThreadedExecutor')])
-@pytest.mark.parametrize('signum', [signal.SIGINT, signal.SIGTERM])
+@pytest.mark.parametrize('signum, executor', SIGNAL_CASES)
 def test_process_stops_on_signal_with_neutral_frames_and_exit_code_0(ros, processes, tmp_path,
-                                                                     signum, executor, spun):
+                                                                     signum, executor):
     ch = channel('proc')
     raw = tmp_path / 'frames.asc'
     # long command timeout: the last neutral frames can only come from the shutdown path
@@ -759,7 +756,7 @@ def test_process_stops_on_signal_with_neutral_frames_and_exit_code_0(ros, proces
     assert rc == 0, out                        # never 139 (SIGSEGV at exit)
     for bad in ('Traceback', 'RCLError', 'context is invalid'):
         assert bad not in out, out
-    assert f'executor {executor}: spinning {spun}' in out, out
+    assert f'executor {executor}: spinning {SPUN[executor]}' in out, out
     assert 'finalized: neutral sent, bus closed' in out, out
     codec = new_codec()
     frames = list(can.ASCReader(str(raw)))

@@ -20,17 +20,15 @@ modules; here: plant_sim and reference as real processes stopped by SIGINT/SIGTE
 parameter's descriptor, the fallback, and the EventsExecutor limitation the nodes avoid.
 """
 
-import signal
 import time
 
 from hydroservo_ros import topics
 from hydroservo_ros.nodes import common
 from hydroservo_ros.nodes.options import EXECUTORS
 from hydroservo_ros.nodes.reference import ReferenceNode
+from node_checks import SIGNAL_CASES, SPUN
 import pytest
 from ros_harness import CONFIG, ros_args
-
-SPUN = {'events': 'EventsExecutor', 'single': 'SingleThreadedExecutor'}
 
 
 def stop_process(proc, signum, timeout=20.0):
@@ -54,8 +52,7 @@ def check_clean_exit(proc, code, executor):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize('executor', EXECUTORS)
-@pytest.mark.parametrize('signum', [signal.SIGINT, signal.SIGTERM])
+@pytest.mark.parametrize('signum, executor', SIGNAL_CASES)
 def test_plant_sim_process_stops_on_signal_with_its_final_report(ros, processes, signum,
                                                                  executor):
     from sensor_msgs.msg import JointState
@@ -68,8 +65,7 @@ def test_plant_sim_process_stops_on_signal_with_its_final_report(ros, processes,
     assert 'stopped after' in out, out         # on_shutdown ran with the context valid
 
 
-@pytest.mark.parametrize('executor', EXECUTORS)
-@pytest.mark.parametrize('signum', [signal.SIGINT, signal.SIGTERM])
+@pytest.mark.parametrize('signum, executor', SIGNAL_CASES)
 def test_reference_process_stops_on_signal(ros, processes, signum, executor):
     from sensor_msgs.msg import JointState
     proc = processes(['reference', *ros_args(CONFIG / 'reference.yaml', executor=executor,

@@ -15,9 +15,10 @@
 """plant_sim node on real rclpy: parameters, topics, real-time stepping, commands, shutdown.
 
 The node runs in the test's process (the ``ros`` fixture) and is talked to over DDS only;
-the start-up errors and the signals are checked on the real console script. Wall-clock
-timing on a shared 2-core machine varies: the checks are on what cannot depend on it (stamps
-on the 1 ms grid, the physics per simulated second, counts of warnings) or have wide bounds.
+the start-up errors are checked on the real console script, the signals with each executor
+in test_node_executor.py. Wall-clock timing on a shared 2-core machine varies: the checks are
+on what cannot depend on it (stamps on the 1 ms grid, the physics per simulated second,
+counts of warnings) or have wide bounds.
 """
 
 import math
@@ -384,13 +385,3 @@ def test_invalid_bench_file_names_the_parameter(processes, tmp_path):
     out = proc.output()
     assert 'FATAL' in out and 'compression.cylinder.rod' in out, out
     assert 'Traceback' not in out
-
-
-@pytest.mark.parametrize('signum', [signal.SIGINT, signal.SIGTERM])
-def test_signal_stops_cleanly(ros, processes, signum):
-    positions = _positions(ros)
-    proc = processes(['plant_sim', *ros_args(BENCH, YAML)])
-    assert ros.spin_until(lambda: len(positions) > 10, timeout=60.0), proc.output()
-    assert proc.stop(signum) == 0, proc.output()
-    out = proc.output()
-    assert 'stopped after' in out and 'Traceback' not in out, out

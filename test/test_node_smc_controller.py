@@ -20,7 +20,6 @@ console script as a real process (``processes`` fixture), driven by the same pro
 """
 
 import math
-import signal
 import time
 
 from hydroservo_ros import topics
@@ -30,7 +29,7 @@ from hydroservo_ros.nodes.options import CONTROLLER_READ_ONLY, ControllerNodeOpt
 from hydroservo_ros.nodes.smc_controller import SmcControllerNode
 from node_checks import (check_defaults_match_yaml, check_endpoints, check_parameters,
                          collect_diagnostics, CONFIG, ControllerRig, joint_state, node_statuses,
-                         params_file, RIG_PARAMS, ros_args)
+                         params_file, RIG_PARAMS, ros_args, SIGNAL_CASES, SPUN)
 import pytest
 
 YAML = CONFIG / 'smc_controller.yaml'
@@ -313,11 +312,9 @@ def test_exception_in_a_callback_publishes_neutral_and_propagates(ros, monkeypat
 
 # -- the console script as a real process --------------------------------------------------------
 @pytest.mark.slow
-@pytest.mark.parametrize('executor, spun', [('events', 'EventsExecutor'),
-                                            ('single', 'SingleThreadedExecutor')])
-@pytest.mark.parametrize('signum', [signal.SIGINT, signal.SIGTERM])
+@pytest.mark.parametrize('signum, executor', SIGNAL_CASES)
 def test_signal_stops_the_process_with_a_final_neutral_command(ros, processes, tmp_path,
-                                                               signum, executor, spun):
+                                                               signum, executor):
     # The shipped file, then CALM: a loaded machine must not make the node neutral just
     # before the signal (the final neutral command would then prove nothing).
     calm = tmp_path / 'calm.yaml'
@@ -331,7 +328,7 @@ def test_signal_stops_the_process_with_a_final_neutral_command(ros, processes, t
     output = proc.output()
     assert code == 0, output                   # never 139 (SIGSEGV at exit)
     assert 'Traceback' not in output, output
-    assert f'executor {executor}: spinning {spun}' in output, output
+    assert f'executor {executor}: spinning {SPUN[executor]}' in output, output
     assert 'shutdown: neutral published' in output
     # Samples kept coming until the end: the last command is the one of the shutdown.
     assert rig.commands()[-1] == 0.0

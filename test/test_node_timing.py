@@ -19,7 +19,8 @@ samples come every period, goes neutral with an ERROR naming the p95 interval wh
 every 5 periods, and resumes once they are regular again for ``timing_recovery``.
 
 As processes: plant_sim, reference and smc_controller with their shipped files (the monitor
-on) while CPU hogs, ``HOGS_PER_CORE`` per core, take the machine: the monitor stops the loop,
+on) while CPU hogs, ``HOGS_PER_CORE`` per core, take the machine and the plant process stalls
+now and then (``STALL_PERIODS``, SIGSTOP then SIGCONT): the monitor stops the loop,
 and the load stays within the profile's range plus ``ENVELOPE_MARGIN``, far from the end
 stops. At the shipped 1 kHz only with ``--realtime`` (a slow machine never lets the 1 kHz
 loop take control before the hogs start: CI's did not); at ``OVERLOAD_RATE`` always, a rate
@@ -28,8 +29,10 @@ may raise their priority, as root).
 """
 
 import os
+import signal
 import subprocess
 import sys
+import threading
 import time
 
 from hydroservo_ros import topics
@@ -51,6 +54,11 @@ ENVELOPE_MARGIN = 0.075
 OVERLOAD_RATE = 250.0
 HOGS_PER_CORE = 2
 HOG_NICE = -5
+#: The plant process is also stopped for STALL_PERIODS sample periods every STALL_EVERY s
+#: during the overload (the 0.1-0.15 s stalls a starved plant_sim showed in issue 10, made
+#: certain: in CI, the hogs alone left the 250 Hz loop inside the envelope, never tripping).
+STALL_PERIODS = 15
+STALL_EVERY = 0.5
 TIMING = {'control_period': PERIOD, 'stale_timeout': 1.0, 'timing_window': 30.0,
           'timing_recovery': 0.3, 'diagnostics_period': 0.1}
 
@@ -121,6 +129,14 @@ def _hog() -> subprocess.Popen:
     return subprocess.Popen([sys.executable, '-c', 'while True: pass'], preexec_fn=nice)
 
 
+def _stall(proc, seconds: float, done: threading.Event) -> None:
+    """Stop ``proc`` for ``seconds`` every STALL_EVERY s until ``done`` (SIGSTOP, SIGCONT)."""
+    while not done.wait(STALL_EVERY):
+        proc.send_signal(signal.SIGSTOP)
+        time.sleep(seconds)
+        proc.send_signal(signal.SIGCONT)
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize('rate', [pytest.param(1000.0, marks=pytest.mark.realtime),
                                   OVERLOAD_RATE])
@@ -138,9 +154,14 @@ def test_an_overloaded_graph_never_drives_the_load_into_an_end_stop(ros, process
     assert ros.spin_until(lambda: 'control resumed' in controller.output(), 120.0), \
         controller.output()[-3000:]
     hogs = [_hog() for _ in range(HOGS_PER_CORE * (os.cpu_count() or 1))]
+    done = threading.Event()
+    stalls = threading.Thread(target=_stall, args=(plant, STALL_PERIODS / rate, done))
+    stalls.start()
     try:
         ros.spin_for(8.0)
     finally:
+        done.set()
+        stalls.join()
         for hog in hogs:
             hog.kill()
             hog.wait()

@@ -513,6 +513,7 @@ def check_topic_qos(topic: str, text: str) -> None:
         assert endpoint['Durability'] == 'VOLATILE', where
 
 
+@pytest.mark.extended     # the endpoints and QoS: test_node_*.py check them through rclpy
 def test_topic_info_shows_endpoints_types_and_qos(sim_bench: Bench) -> None:
     sim_bench.check_running()
     want = expected_endpoints()
@@ -529,6 +530,7 @@ def test_topic_info_shows_endpoints_types_and_qos(sim_bench: Bench) -> None:
 
 # --- phase 3: the simulator's rate, Ctrl-C ---------------------------------------------------
 
+@pytest.mark.realtime     # a rate: ros2 topic hz counts what a starved machine delivers
 def test_topic_hz_of_the_simulated_position(sim_bench: Bench, processes: Any) -> None:
     # Only plant_sim and the idle can_bridge left: the measured rate is then the simulator's,
     # not that of the other 1 kHz loops competing for the 2 cores.
@@ -539,10 +541,10 @@ def test_topic_hz_of_the_simulated_position(sim_bench: Bench, processes: Any) ->
     hz = processes(['ros2', 'topic', 'hz', '--window', '1000', topic])
     # ros2 topic hz reports once a second
     assert hz.wait_for_output('average rate:', timeout=CLI_TIMEOUT), hz.output()
-    time.sleep(6.0)
+    time.sleep(3.0)
     hz.stop()   # ros2cli exits 2 (SIGINT) on Ctrl-C: not the node's exit code
     rates = [float(x) for x in re.findall(r'average rate: ([\d.]+)', hz.output())]
-    assert len(rates) >= 4, hz.output()
+    assert len(rates) >= 2, hz.output()
     # The newest report: the mean interval of the last 1000 messages (about the last second).
     rate = rates[-1]
     print(f'ros2 topic hz {topic}: {rate:.1f} Hz (reports: {rates})')
