@@ -16,7 +16,9 @@ plant_sim:
     # `-p clock_mode:=lockstep -p use_sim_time:=true` (or sim.launch.py clock:=lockstep)
     # runs the node in the lockstep graph of docs/ros.md.
     # In lockstep plant_sim also takes lockstep_axes (compression | traction | both, default
-    # both, read-only) and lockstep_timeout (default 1.0 s of wall time, allowed [0.001, 60]).
+    # both, read-only), lockstep_timeout (default 1.0 s of wall time, allowed [0.001, 60]),
+    # lockstep_end_time and lockstep_wait_for (e.g. recorder: sample 0 waits until that node
+    # subscribes to the positions, so that its bag starts at sample 0; read-only).
     # a valve command received longer ago than this is replaced by neutral (0.0);
     # allowed [0.001, 10] s
     command_timeout: 0.1

@@ -21,9 +21,9 @@ recorder, a process of its own. One graph runs the sliding-mode controller (sigm
 the other the linear controller, on both axes; plant_sim ends each run at ``DURATION`` s of
 simulated time (``lockstep_end_time``), then SIGINT stops the processes.
 
-The bag's measured positions and valve commands, at each recorded sample stamp (the
-recorder's best-effort readers may lose a few under load, and it may miss the first samples
-while discovery matches it), are compared with
+plant_sim holds sample 0 until the recorder subscribes (``lockstep_wait_for``). The bag's
+measured positions and valve commands, at each recorded sample stamp (the recorder's
+best-effort readers may lose a few under load), are compared with
 :func:`hydroservo_ros.experiment.runner.run_axis` on the same bench, controller file and
 profile: max |dx| below 1e-9 m (the issue's bound) over the ``DURATION`` s, and the commands
 within 1e-9 too. What the lockstep gate counted (neutral periods, late or invalid answers) is
@@ -71,7 +71,10 @@ def lockstep_runs(tmp_path_factory):
     from ros_harness import private_domain, RosGraph
     tmp = tmp_path_factory.mktemp('lockstep_ros')
     end = tmp / 'end.yaml'
-    end.write_text(f'plant_sim:\n  ros__parameters:\n    lockstep_end_time: {DURATION!r}\n')
+    # The end of the run, and sample 0 held until the recorder subscribes (a CI run's
+    # recorder, matched only after discovery, missed the first 3.75 s without it).
+    end.write_text(f'plant_sim:\n  ros__parameters:\n    lockstep_end_time: {DURATION!r}\n'
+                   '    lockstep_wait_for: recorder\n')
     runs, procs = {}, []
     with private_domain():     # another session's plant must not join these graphs
         ros = RosGraph()
@@ -139,9 +142,10 @@ def test_the_bag_equals_the_in_process_lockstep_run(lockstep_runs, controller, a
     inside = k < offline.t.size
     k = k[inside]
     # The recorder loses messages when it lags (its Python callbacks take 14 topics per
-    # sample: 67 of 10001 positions once on a loaded machine) and may miss the first ones
-    # while discovery matches it with the graph. The loop does not: the plant waits.
-    assert (np.diff(k) > 0).all() and k[-1] == offline.t.size - 1, (k[:3], k[-3:])
+    # sample: 67 of 10001 positions once on a loaded machine). The loop does not: the plant
+    # waits.
+    assert (np.diff(k) > 0).all() and k[0] == 0 and k[-1] == offline.t.size - 1, \
+        (k[:3], k[-3:])
     assert k.size >= 0.75 * offline.t.size, (k.size, offline.t.size)
     x_bag, x_off = rec.measurement[inside, 0], offline.measurement[k, 0]
     assert np.ptp(x_off) > 0.05                                   # the sine moved the axis

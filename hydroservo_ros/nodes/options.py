@@ -135,6 +135,11 @@ class PlantSimOptions:
         0.0, 's', 'lab setup',
         'lockstep: simulated time of the last sample; the plant then stops advancing and '
         "logs the run's speed; 0: no end", low=0.0, high=1.0e6)
+    lockstep_wait_for: str = param(
+        '', '-', 'lab setup',
+        'lockstep: comma-separated names of nodes (e.g. recorder) that must subscribe to the '
+        'position topic of every controlled axis before sample 0 is published, so that a bag '
+        "starts at sample 0; '': start at once")
 
 
 @dataclass(frozen=True)
@@ -186,6 +191,7 @@ SPIN_READ_ONLY = ('executor',)
 #: the parameter file or with -p at start-up; ``ros2 param set`` refuses them.
 CONTROLLER_READ_ONLY = ('axis', 'clock_mode')
 PLANT_SIM_READ_ONLY = ('fluid.', 'supply.', 'compression.', 'traction.', 'pump_sensor.',
-                       'simulation.', 'clock_mode', 'lockstep_axes', 'lockstep_end_time')
+                       'simulation.', 'clock_mode', 'lockstep_axes', 'lockstep_end_time',
+                       'lockstep_wait_for')
 REFERENCE_READ_ONLY = ('axis', 'bench_file', 'clock_mode')
 RECORDER_READ_ONLY = ('output', 'storage', 'topics')

@@ -121,16 +121,33 @@ class LockstepDriver:
         self._order = sorted(range(len(node._out)), key=lambda i: (
             node._out[i][3] != 'pump', rank.get(node._out[i][2], len(rank))))
         self._window = (0, 0)          # (wall ns, steps) at the last diagnostics
+        self._wait_for = {name.strip() for name in options.lockstep_wait_for.split(',')
+                          if name.strip()}
+        self._waiting = bool(self._wait_for)
 
     def _wall_ns(self) -> int:
         return self.wall.now().nanoseconds
 
     def start(self) -> Any:
-        """Publish sample 0 and return the wall timer that watches the answers."""
+        """Publish sample 0 (or wait for ``lockstep_wait_for``); return the wall timer."""
         self._window = (self._wall_ns(), 0)
-        self._open(self.node.plant.measure())
+        if not self._waiting:
+            self._open(self.node.plant.measure())
+        else:
+            self.node.get_logger().info(
+                f'lockstep: sample 0 waits for {", ".join(sorted(self._wait_for))} to '
+                'subscribe to the positions')
         return self.node.create_timer(max(1.0e-3, self.timeout_ns / NS_PER_S / 10.0),
                                       self._on_wall, clock=self.wall)
+
+    def _subscribed(self) -> bool:
+        """Whether every node of ``lockstep_wait_for`` subscribes to each controlled position."""
+        for axis in self.axes:
+            names = {info.node_name for info in
+                     self.node.get_subscriptions_info_by_topic(topics.position(axis))}
+            if not self._wait_for <= names:
+                return False
+        return True
 
     def _stamp_ns(self) -> int:
         return self.node._steps * self.node._period_ns
@@ -175,6 +192,13 @@ class LockstepDriver:
                 f'from the first answer (real-time factor {sim / wall:.3f}); holding')
 
     def _on_wall(self) -> None:
+        if self._waiting:
+            if self._subscribed():
+                self._waiting = False
+                self.node.get_logger().info(
+                    f'lockstep: {", ".join(sorted(self._wait_for))} subscribed: sample 0')
+                self._open(self.node.plant.measure())
+            return
         if self.last_step is not None and self.node._steps >= self.last_step:
             return
         action = self.gate.on_wall(self._wall_ns())
