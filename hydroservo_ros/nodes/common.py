@@ -49,7 +49,12 @@ Shutdown
     :meth:`BenchNode.on_shutdown` publishes its final messages while the context is still
     valid, and only then are the node destroyed and ``rclpy.try_shutdown()`` called.
     ``KeyboardInterrupt`` and ``ExternalShutdownException`` are caught as in the Jazzy
-    examples, so a node stopped by ``ros2 launch`` exits with code 0. A lifecycle node
+    examples, so a node stopped by ``ros2 launch`` exits with code 0. The teardown after the
+    final work (destroying the nodes, shutting the context down) is bounded by
+    ``TEARDOWN_LIMIT``: it hung in rclpy's ``destroy_node`` (in the rmw layer, holding the
+    GIL) at the end of one of four CAN fault-suite runs, 12 s after a peer had been killed;
+    past the limit :func:`faulthandler.dump_traceback_later` prints every thread's stack and
+    ends the process with exit code 1, the neutral command being out already. A lifecycle node
     (``rclpy.lifecycle.LifecycleNode``, the can_bridge) gets the same path; its final work is
     its ``shutdown`` transition, taken from whatever primary state it is in (its
     ``on_shutdown(state)`` callback sends the neutral commands), unless it is finalized
@@ -74,6 +79,7 @@ Logging
 
 from __future__ import annotations
 
+import faulthandler
 import gc
 import logging
 import math
@@ -744,6 +750,10 @@ def freeze_startup_objects() -> None:
     gc.freeze()
 
 
+#: s that destroying the nodes and shutting the context down may take at exit (module
+#: docstring, Shutdown); Fast DDS' own teardown takes 2-5 s on a loaded machine.
+TEARDOWN_LIMIT = 10.0
+
 #: A node of a process: (its name for the start-up error, a callable that builds it).
 NodeFactory = tuple[str, Callable[[], Node]]
 
@@ -795,9 +805,12 @@ def run_nodes(factories: Sequence[NodeFactory], args: list[str] | None = None,
                 final_work(node)
             except Exception as exc:  # noqa: BLE001 - report, then still shut down
                 node.get_logger().error(f'shutdown work failed: {exc!r}')
+        # In C (no GIL needed): a hang in rmw cannot keep the process alive past the limit.
+        faulthandler.dump_traceback_later(TEARDOWN_LIMIT, exit=True)
         for node in nodes:
             node.destroy_node()
         rclpy.try_shutdown()
+        faulthandler.cancel_dump_traceback_later()
         # As the process's main (args None: console script, ros2 run, launch) only the exit
         # follows, which takes seconds in Fast DDS' atexit teardown on a loaded machine. Python's
         # default SIGINT handler would turn the second Ctrl-C (the terminal's and launch's
