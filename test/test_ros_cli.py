@@ -89,6 +89,13 @@ def node_classes(node: str) -> tuple[type, ...]:
     }[node] + (options.SpinOptions,)        # every node: ParameterGroups adds `executor`
 
 
+#: Fast DDS' log line (on stdout) when a new participant finds a shared-memory port number
+#: taken, by a CLI call started at the same moment or a killed process's leftover; it then
+#: takes another port. Seen in CI-like runs ahead of "Set parameter successful": the answer is
+#: judged without it.
+SHM_PORT_NOISE = re.compile(r'^.*RTPS_TRANSPORT_SHM.*Failed init_port.*(?:\n|$)', re.MULTILINE)
+
+
 def ros2(*args: str, timeout: float = CLI_TIMEOUT) -> subprocess.CompletedProcess:
     """Run ``ros2 ARGS``; a CLI call that hangs twice fails the test (TimeoutExpired).
 
@@ -110,6 +117,8 @@ def ros2(*args: str, timeout: float = CLI_TIMEOUT) -> subprocess.CompletedProces
             continue
         if 'Wait for service timed out' not in result.stdout + result.stderr:
             break
+    result.stdout = SHM_PORT_NOISE.sub('', result.stdout)
+    result.stderr = SHM_PORT_NOISE.sub('', result.stderr)
     return result
 
 
