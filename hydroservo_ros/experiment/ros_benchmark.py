@@ -244,7 +244,7 @@ def run_graph(config: Path, controller: str, executor: str, duration: float,
                 args += ['-p', 'clock_mode:=lockstep']
             if name == 'plant_sim':
                 args += ['-p', 'lockstep_axes:=compression', '-p',
-                         f'lockstep_end_time:={end_time!r}']
+                         f'lockstep_end_time:={end_time!r}', '-p', 'lockstep_wait_for:=recorder']
         return Process(name, [sys.executable, '-m', f'hydroservo_ros.nodes.{MODULES[name]}',
                               *args], work / f'{name}.log', env)
 
@@ -256,7 +256,7 @@ def run_graph(config: Path, controller: str, executor: str, duration: float,
             extra = work / 'plant_sim_lockstep.yaml' if lockstep else None
             if extra is not None:
                 extra.write_text(f'plant_sim:\n  ros__parameters:\n    lockstep_end_time: '
-                                 f'{end_time!r}\n')
+                                 f'{end_time!r}\n    lockstep_wait_for: recorder\n')
             procs['sim_graph'] = Process('sim_graph', composed_argv(
                 config, controller, executor, extra), work / 'sim_graph.log', env)
             plant = controller_proc = reference = procs['sim_graph']
