@@ -37,7 +37,8 @@ Tolerance, from 21 runs measured while other jobs loaded the machine (load avera
 2 cores). Where the graph kept its rate (at least 95 % of the samples, no gap over 3 periods)
 graph/lockstep of max |e| was 0.8-1.4 (RMS 0.85-1.05); the graph can beat the lockstep run
 because the controller's reference is newer than the sample it pairs it with (the reference
-comes by its own 100 Hz timer, the sample is stamped half a period before it is published).
+comes by its own 100 Hz timer; in these runs a sample was stamped half a period before it
+was published, since then at its publication).
 Where other jobs starved the graph (50-92 % of the samples, gaps of 60-340 ms; a stalled plant
 tick integrates the missed periods with the held command, a late command acts a period late)
 max |e| grew to 1.6-5.2 times, RMS to 1.1-3.3 times the lockstep value. So: max |e| and RMS

@@ -169,6 +169,17 @@ def test_lockstep_computes_once_per_sample_when_all_its_inputs_are_in(ros, tmp_p
     ros.spin_for(0.1)
     assert len(rig.commands()) == before + 40
     assert node._timing_on is False
+    # A neutral that answers no computed sample (here the shutdown's) takes the stamp of the
+    # sample the plant waits for, never an answered one: the next sample's, then the newest
+    # incomplete one's.
+    for stamp in (41_000_000, 42_000_000):
+        if stamp == 42_000_000:
+            ros.publish(*inputs(41, 0.2)[4])
+            ros.spin_for(0.1)
+        node.on_shutdown()
+        assert ros.spin_until(lambda: len(rig.commands()) == before + 41, 10.0), stamp
+        assert (rig.command_stamps()[-1], rig.commands()[-1]) == (stamp, 0.0)
+        before += 1
 
 
 def _count(ros, text):

@@ -108,6 +108,11 @@ def test_diagnostics_give_the_p99_delay_of_every_command_between_two_reports(ros
     p99 = [float(v['delay_p99_ms']) for v, n in zip(statuses, counted) if n]
     assert p99 and all(0.0 < d < 50.0 for d in p99), p99
     assert all(v['delay_p99_ms'] == 'nan' for v, n in zip(statuses, counted) if not n)
+    # The totals since the start: every report's count added, the p99 over all of them.
+    totals = [int(v['delays_counted_total']) for v in statuses]
+    assert totals[0] >= counted[0] and all(
+        b - a == n for a, b, n in zip(totals, totals[1:], counted[1:])), (totals, counted)
+    assert min(p99) <= float(statuses[-1]['delay_p99_total_ms']) <= max(p99), statuses[-1]
 
 
 def test_timing_parameters_are_validated(ros, tmp_path):

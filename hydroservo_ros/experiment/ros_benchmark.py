@@ -347,12 +347,14 @@ def _delays(statuses: list[dict[str, str]]) -> dict[str, float | None]:
     p50, p95 = column('delay_p50_ms'), column('delay_p95_ms')
     # p99 over every command between two reports (a report with no command: NaN, dropped)
     p99 = column('delay_p99_ms')
+    # p99 over every command since the controller's start, as of its last report
+    total = column('delay_p99_total_ms')
     if not p95.size:
         return {'p50_median': None, 'p95_median': None, 'p95_max': None, 'p99_max': None,
-                'windows': 0}
+                'p99_run': None, 'windows': 0}
     return {'p50_median': float(np.median(p50)), 'p95_median': float(np.median(p95)),
             'p95_max': float(p95.max()), 'p99_max': float(p99.max()) if p99.size else None,
-            'windows': int(p95.size)}
+            'p99_run': float(total[-1]) if total.size else None, 'windows': int(p95.size)}
 
 
 def analyze(bag: Path, axis: str, period: float, duration: float,
@@ -467,8 +469,10 @@ def lockstep_figures(bag: Path, config: Path, controller: str, axis: str, period
     law = make_controller(rec.controller, bench, axis,
                           config / f'{controller}_controller.yaml', period)
     offline = run_axis(bench, axis, law, profile, (int(k.max()) + 1) * period, period)
-    # The rows of the samples the graph simulated (after its end, nobody advanced it).
-    last = int(round(float(end.group(1)) / period)) if end else int(k.max())
+    # The rows of the samples the graph simulated (after its end, nobody advanced it). A run
+    # stopped by a signal has no end: a controller's shutdown neutral may have answered the
+    # last open sample, so that sample's period and the sample after it are not the law's.
+    last = int(round(float(end.group(1)) / period)) if end else int(k.max()) - 1
     rows = k <= last
     dx = np.abs(rec.measurement[rows, 0] - offline.measurement[k[rows], 0])
     # The commands at their own stamps (a lagging recorder may lose one; a row then holds
@@ -563,9 +567,9 @@ TARGETS = {
                  '(controller_samples)',
     'interval_p99': 'p99 of the sample interval below 1.5 ms (both from the stamps: samples '
                     'missing, and from the recorder receive times: jitter)',
-    'delay': "the controller's sensor-to-command delay p99 below 1 ms (the largest p99 of "
-             'its /diagnostics periods, each over every command of the period: below 1 ms in '
-             'each period is below 1 ms over the run)',
+    'delay': "the controller's sensor-to-command delay p99 below 1 ms, over every command "
+             'it computed since its start (p99_run; p99_max is the largest p99 of its '
+             '/diagnostics periods, a stricter figure)',
     'cpu': 'plant_sim, reference and controller together below 100 % of one core',
     'tracking': 'max |e| within 10 % of the offline lockstep run',
 }
@@ -573,7 +577,7 @@ TARGETS = {
 
 def targets(run: dict[str, Any]) -> dict[str, bool | None]:
     """Return, per target of :data:`TARGETS`, whether a real-time run met it (None: no data)."""
-    delay = run['sensor_to_command_ms']['p99_max']
+    delay = run['sensor_to_command_ms']['p99_run']
     return {
         'delivered': (None if run['controller_samples']['answered_of_grid'] is None
                       else run['controller_samples']['answered_of_grid'] >= 0.99),

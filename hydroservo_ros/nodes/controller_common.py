@@ -227,6 +227,7 @@ class ControllerNode(BenchNode):
             self._timing = TimingMonitor(limits)
         if getattr(self, '_delays', None) is None:
             self._delays = DelayHistogram()   # between two /diagnostics reports: delay_p99_ms
+            self._all_delays = DelayHistogram()   # since the start: delay_p99_total_ms
         # In lockstep the samples' timing is simulated time: regular by construction.
         self._timing_on = options.timing_monitor and not self._lockstep
 
@@ -339,7 +340,7 @@ class ControllerNode(BenchNode):
             raise
 
     def _fail(self, exc: Exception) -> None:
-        self._publish(0.0, now_ns(self))
+        self._publish(0.0, self._unsolicited_stamp(now_ns(self)))
         self.get_logger().error(f'exception in the control step, neutral published: {exc!r}')
 
     def _on_watchdog(self) -> None:
@@ -433,9 +434,10 @@ class ControllerNode(BenchNode):
             sent = now_ns(self)
             self._timing.delay(sent, sent - stamp_ns)
             self._delays.add(sent - stamp_ns)
+            self._all_delays.add(sent - stamp_ns)
 
     def _neutral(self, t: int, reason: str, level: int, stamp_ns: int | None = None) -> None:
-        self._publish(0.0, t if stamp_ns is None else stamp_ns)
+        self._publish(0.0, self._unsolicited_stamp(t) if stamp_ns is None else stamp_ns)
         self._counts['neutral'] += 1
         self._good_since = None
         # Each distinct reason once per neutral episode, whatever order the reasons come in
@@ -448,6 +450,22 @@ class ControllerNode(BenchNode):
         self._state = 'neutral'
         self._reason = reason
         self._level = level
+
+    def _unsolicited_stamp(self, t: int) -> int:
+        """Stamp of a command that answers no computed sample (watchdog, exception, shutdown).
+
+        In real time ``t``, now. In lockstep the sample the plant waits for: the newest
+        position sample if it is not answered yet, else the one after the last answered; never
+        an answered sample's stamp. The node clock (/clock) can lag the positions under load,
+        and a shutdown neutral stamped with it once took the stamp of a sample answered
+        before, so that the bag held two commands for it.
+        """
+        newest = self._stamps[POSITION]
+        if not self._lockstep or newest < 0:
+            return t
+        if newest > self._done_stamp:
+            return newest
+        return self._done_stamp + int(round(self._period * NS_PER_S))
 
     def _publish(self, u: float, stamp_ns: int) -> None:
         """Publish ``u`` stamped ``stamp_ns``: the stamp of the sample it answers, else now."""
@@ -477,7 +495,9 @@ class ControllerNode(BenchNode):
                        'delay_p95_ms': f'{figures["delay_p95"] * 1e3:.3f}',
                        # over every command since the last report, not the window
                        'delay_p99_ms': f'{self._delays.quantile(0.99) * 1e3:.3f}',
-                       'delays_counted': str(self._delays.count)})
+                       'delays_counted': str(self._delays.count),
+                       'delay_p99_total_ms': f'{self._all_delays.quantile(0.99) * 1e3:.3f}',
+                       'delays_counted_total': str(self._all_delays.count)})
         self._delays.reset()
         self._diagnostics.publish([messages.DiagnosticStatusData(
             level=level, name=f'{self.get_name()}: {self.axis}', message=message,
@@ -503,7 +523,7 @@ class ControllerNode(BenchNode):
         heartbeats, so the wait often lasts the whole timeout.
         """
         from rclpy.duration import Duration
-        self._publish(0.0, now_ns(self))
+        self._publish(0.0, self._unsolicited_stamp(now_ns(self)))
         acked = self._cmd_pub.wait_for_all_acked(Duration(seconds=SHUTDOWN_ACK_TIMEOUT))
         self.get_logger().info(
             f'shutdown: neutral published on {topics.valve_cmd(self.axis)}'

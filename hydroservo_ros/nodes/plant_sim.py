@@ -29,7 +29,11 @@ Timing
     A wall timer at the sensor rate integrates the elapsed clock time in fixed substeps of one
     sample period (``BenchPlant.step``, RK4 inside), so simulated time tracks the clock: a late
     tick integrates every period it missed (catch-up) and then publishes the newest sample,
-    stamped with its simulated instant on the clock's time line. A stall longer than
+    stamped with its simulated instant on the clock's time line: sample k at the instant the
+    timer's k-th call was due at, so that a sample is as old, when published, as the timer
+    is late (not half a period more, as before: the delays measured from the stamps were
+    0.5 ms longer than the graph's, and a call late by more than half a period had two
+    samples to integrate, the next one none to publish). A stall longer than
     ``max_catch_up`` is not integrated (simulated time then falls behind by the excess, which
     is reported). /diagnostics (every ``diagnostics_period``) reports the achieved rate, the
     late ticks (ticks that had to integrate more than one period) and the worst lag (how late
@@ -381,12 +385,26 @@ class PlantSimNode(BenchNode):
             self.get_logger().error(f'exception in the simulation tick: {exc!r}')
             raise
 
+    def _scheduled_ns(self, t: int) -> int:
+        """Return the instant the sensor timer's current call was due at (<= ``t``), else t.
+
+        rcl advances a timer's next call by whole periods, so the next call minus one period
+        is this one's due instant; read after ``t``, it errs early, never late.
+        """
+        until = self._timer.time_until_next_call() if self._timer is not None else None
+        if until is None:
+            return t
+        due = t + until - self._period_ns
+        return due if t - self._period_ns < due <= t else t
+
     def _tick(self, t: int) -> None:
         period_ns = self._period_ns
         if self._t0_ns is None:
-            # Sample k is due at t0 + k T; ticks fall half a period after their sample, so
-            # timer jitter below T/2 never moves a sample to the neighbouring tick.
-            self._t0_ns = t - period_ns // 2
+            # Sample k is due at t0 + k T, the timer's k-th call after this one, scheduled on
+            # the timer's own grid (a call is late by its jitter, never early), and stamped
+            # with that instant, as a sensor stamps its own sample. (Ticks used to fall T/2
+            # after their sample: the same simulation, but every sample looked T/2 older.)
+            self._t0_ns = self._scheduled_ns(t)
             self._window_start_ns = t
             self._publish(self.plant.measure(), self._t0_ns)
             return
@@ -395,7 +413,7 @@ class PlantSimNode(BenchNode):
         if n <= 0:
             return
         # How late this tick is for the oldest sample it integrates (0 when punctual).
-        lag_ns = max(0, t - (self._t0_ns + (self._steps + 1) * period_ns) - period_ns // 2)
+        lag_ns = max(0, t - (self._t0_ns + (self._steps + 1) * period_ns))
         skipped_ns = 0
         if n > self._max_steps:
             skipped_ns = (n - self._max_steps) * period_ns
