@@ -9,6 +9,10 @@ can_bridge:
     # `-p executor:=single` works with this file (a node's own section beats -p): events
     # spins rclpy's EventsExecutor (about 1/4 of the CPU at 1 kHz), single the
     # SingleThreadedExecutor.
+    # SCHED_FIFO priority of every thread of the bridge (read-only; 0: the default scheduler).
+    # Without the right to ask (root, CAP_SYS_NICE or an rtprio limit) a warning, and the
+    # default scheduler: docs/can.md#scheduling.
+    realtime_priority: 50
     interface: socketcan          # python-can interface; 'virtual' for in-process tests
     channel: can0
     bitrate: 500000               # bit/s (socketcan: set with ip link ... bitrate 500000)
@@ -80,3 +84,4 @@ rig_emulator:
     step_dt: 1.0e-3               # s, plant step of the real-time loop
     sensor_rate_hz: 0.0           # Hz for every sensor frame; 0.0 = GenMsgCycleTime of the DBC
     status_rate_hz: 50.0          # Hz, rig status / heartbeat frame
+    realtime_priority: 50         # SCHED_FIFO, as the bridge: the emulated ECU keeps its 2 ms

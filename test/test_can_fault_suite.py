@@ -43,10 +43,16 @@ Per fault, from the issue:
 * no traceback in any log, exit code 0 for every process stopped at the end and for the
   bridges stopped by SIGTERM and SIGINT (which log their neutral shutdown).
 
-The tests allow 10 ms more on each latency and 1 s more on each recovery than the issue's
-bounds: those held in every quiet run, CI's included, but a loaded 2-core machine went past
-them in 3 of 10 runs (LATENCY_ALLOWANCE, RECOVERY_ALLOWANCE); the report says which of the
-issue's own bounds a run missed.
+The tests hold the issue's bounds as they are, but one: a killed and restarted controller
+may take 1 s more (RESTART_ALLOWANCE). Its first position comes when Fast DDS' shared memory
+lets it (the publishers write for a while into the killed process's unlinked port: docs/can.md,
+eProsima/Fast-DDS #4737), 2.2-2.5 s after its start-up line in this session's runs. Before
+the bridge and the rig emulator ran under SCHED_FIFO (config/can_bridge.yaml
+``realtime_priority: 50``), a loaded 2-core machine went past the latency and recovery bounds
+in 3 of 10 runs and the tests allowed 10 ms and 1 s more; beside two busy loops the bridge's
+neutral frames now come 40-47 ms after the fault (bound 54 ms). The steady command rate must
+be within MIN_FLOW of the configured one. The report says which of the issue's bounds a run
+missed.
 
 The loop runs at 100 Hz (rig sensor frames, controller, reference) while the bridge sends its
 command frames at the shipped 500 Hz: see can_fault_graph.SENSOR_RATE. A failure prints the
@@ -84,15 +90,12 @@ RESTART_RECOVERY = 2.0          # s after the restarted controller's start-up li
 BOUNDS = {'controller_stopped': WATCHDOG_BOUND, 'controller_killed': WATCHDOG_BOUND,
           'lifecycle': WATCHDOG_BOUND, 'rig_killed': SENSOR_BOUND,
           'bridge_sigterm': WATCHDOG_BOUND, 'bridge_sigint': WATCHDOG_BOUND}
-#: The issue's bounds above held in every quiet run (CI included). On a loaded 2-core
-#: machine a late tick of the bridge, or a timing-monitor trip after an outage, went past
-#: them in 3 of 10 runs at load 3-6 (by 1 ms, or by up to 0.7 s: docs/can.md). The tests
-#: allow that much more, so that CI judges the mechanisms, and the report says for each
-#: fault whether the issue's own bound held (``strict_missed``).
-LATENCY_ALLOWANCE = 0.010       # s, on the first neutral frame and on the sensor-loss entry
-RECOVERY_ALLOWANCE = 1.0        # s, on control coming back
-#: Smallest steady command frame rate, as a fraction of the configured one: frames flow.
-MIN_FLOW = 0.25
+#: The tests hold these bounds (module docstring), but RESTART_ALLOWANCE; the report says
+#: for each fault whether the issue's own bound held (``strict_missed``).
+RESTART_ALLOWANCE = 1.0         # s, on control coming back after the controller's restart
+#: Smallest steady command frame rate, as a fraction of the configured one (the bridge under
+#: SCHED_FIFO: 499.96 Hz beside two busy loops).
+MIN_FLOW = 0.9
 #: Smallest command frame rate during the garbage burst, as a fraction of the steady rate
 #: (CI, on a slow machine: 393 against 473 Hz, 0.83; quiet runs 0.95-1.0).
 GARBAGE_RATE_RATIO = 0.7
@@ -304,18 +307,16 @@ def suite(netns_module: str, tmp_path_factory: pytest.TempPathFactory) -> dict[s
 def test_graph_comes_up_and_commands_flow(suite):
     result, metrics = suite['result'], suite['metrics']
     assert result['bridge_up'] and result.get('control_at') is not None, suite['report']
-    # Not a criterion of the issue, a sanity check of the measurement: command frames flow
-    # in the steady window. Its rate is reported, not judged against the configured 500 Hz:
-    # a slow or loaded machine sends fewer (CI's sent 470; bench --ros --rig measures it).
-    # Neutral frames in that window (a rig or bridge stalled for more than sensor_timeout)
-    # are reported, not judged here.
+    # The bridge holds its configured rate in the closed loop (issue 15 item 3), within
+    # MIN_FLOW. Neutral frames in that window (a rig or bridge stalled for more than
+    # sensor_timeout) are reported, not judged here.
     assert metrics['steady']['rate_hz'] > MIN_FLOW / PERIOD, suite['report']
 
 
 @pytest.mark.parametrize('fault', sorted(BOUNDS))
 def test_neutral_within_the_bound(suite, fault):
     m = suite['metrics'][fault]
-    bound = BOUNDS[fault] + LATENCY_ALLOWANCE
+    bound = BOUNDS[fault]
     assert m['latency'] is not None and m['latency'] <= bound, \
         f'{fault}: neutral after {_fmt(m["latency"])} s > {bound:.3f} s\n{suite["report"]}'
 
@@ -330,7 +331,8 @@ def test_no_command_until_the_fault_clears(suite, fault):
                                    'rig_killed', 'controller_killed'])
 def test_control_comes_back(suite, fault):
     m = suite['metrics'][fault]
-    bound = (RESTART_RECOVERY if fault == 'controller_killed' else RECOVERY) + RECOVERY_ALLOWANCE
+    bound = (RESTART_RECOVERY + RESTART_ALLOWANCE if fault == 'controller_killed'
+             else RECOVERY)
     assert m['recovery'] is not None and m['recovery'] <= bound, \
         f'{fault}: control back after {_fmt(m["recovery"])} s > {bound} s\n{suite["report"]}'
 
@@ -341,7 +343,7 @@ def test_rig_killed_the_bridge_enters_sensor_loss_by_itself(suite):
     # check must still hold the valves within sensor_timeout + 2 periods, whatever a
     # controller sends (its ERROR line is logged at the tick that enters sensor loss).
     m = suite['metrics']['rig_killed']
-    bound = SENSOR_BOUND + LATENCY_ALLOWANCE
+    bound = SENSOR_BOUND
     assert m['sensor_loss_logged'] is not None and m['sensor_loss_logged'] <= bound, \
         suite['report']
 
@@ -385,3 +387,17 @@ def test_exit_codes_and_logs(suite):
         if proc['name'] == 'can_bridge':
             assert 'finalized: neutral sent, bus closed' in log, (proc['log'], log[-3000:])
     assert result['listener_rc'] == 0
+
+
+def test_the_bridge_and_the_rig_run_under_sched_fifo(suite):
+    # config/can_bridge.yaml asks for priority 50 for both; the suite runs as root (it makes
+    # the network namespace), which may ask for it. Every start of each, restarts included.
+    texts = {'can_bridge': '[can_bridge]: scheduling: SCHED_FIFO priority 50 on ',
+             'rig': 'rig-emulator scheduling: SCHED_FIFO priority 50 on '}
+    seen = {name: 0 for name in texts}
+    for proc in suite['result']['processes']:
+        if proc['name'] in texts:
+            log = Path(proc['log']).read_text(errors='replace')
+            assert texts[proc['name']] in log, (proc['log'], log[:3000])
+            seen[proc['name']] += 1
+    assert seen == {'can_bridge': 2, 'rig': 2}, seen

@@ -74,6 +74,7 @@ from hydroservo_ros.can.bridge import (BridgeParams, default_config_dir, load_br
 from hydroservo_ros.can.codec import BusMapping, FrameCodec, FrameStatus, load_database
 from hydroservo_ros.model.measurement import AXES, AxisMeasurement
 from hydroservo_ros.params import load_params, param, ParameterError
+from hydroservo_ros.scheduling import set_realtime_priority
 import yaml
 
 NODE_NAME = 'rig_emulator'
@@ -98,6 +99,10 @@ class EmulatorParams:
                                   low=0.0, high=10000.0)
     status_rate_hz: float = param(50.0, 'Hz', 'DBC GenMsgCycleTime (20 ms)',
                                   'rate of the status / heartbeat frame', low=0.1, high=1000.0)
+    realtime_priority: int = param(
+        0, '-', 'as can_bridge (hydroservo_ros.scheduling)',
+        'SCHED_FIFO priority of the emulator process (1-99), standing in for the ECU that '
+        'keeps its frame times on the rig; 0: the default scheduler', low=0, high=99)
 
 
 def load_emulator_params(path: str | Path | None = None) -> EmulatorParams:
@@ -540,6 +545,10 @@ def _run(args: argparse.Namespace, stop: _StopOnSignal) -> int:
         print(f'rig-emulator: {exc}', file=sys.stderr)
         return 2
     stop.attach(emulator)
+    scheduling = set_realtime_priority(params.realtime_priority)
+    if scheduling.priority:
+        print(f'rig-emulator scheduling: {scheduling.describe()}', flush=True,
+              file=sys.stdout if scheduling.applied else sys.stderr)
     print(f'rig-emulator on {bridge.interface}:{bridge.channel} '
           f'(command timeout {params.command_timeout:g} s)', flush=True)
     try:

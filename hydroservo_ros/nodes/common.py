@@ -71,6 +71,13 @@ Executor
     (``SystemError: null argument to internal routine``) on subscription callbacks that take
     ``(msg, MessageInfo)``: the nodes' callbacks take the message only.
 
+Scheduling
+    Every node has the read-only parameter ``realtime_priority`` (0, the default scheduler,
+    unless its file says otherwise; config/can_bridge.yaml: 50). Above 0, every thread of the
+    process runs under SCHED_FIFO at that priority from the end of the start-up on
+    (:mod:`hydroservo_ros.scheduling`), logged; where the process may not ask for it, a
+    warning says so and the node runs at the default scheduler.
+
 Logging
     :class:`RosLogHandler` forwards Python ``logging`` records to a node's ROS logger, so a
     core that reports through ``logging`` (the CAN bridge core) stays free of rclpy while its
@@ -91,6 +98,7 @@ from hydroservo_ros import messages, topics
 from hydroservo_ros.model.measurement import AXES
 from hydroservo_ros.nodes.options import SPIN_READ_ONLY, SpinOptions
 from hydroservo_ros.params import from_flat, iter_specs, ParameterError, ParamSpec
+from hydroservo_ros.scheduling import SchedulingResult, set_realtime_priority
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
 import rclpy
@@ -672,6 +680,21 @@ def common_executor_kind(nodes: Sequence[Node]) -> str:
     return next(iter(kinds.values()), SpinOptions.executor)
 
 
+def apply_realtime_priority(nodes: Sequence[Node]) -> SchedulingResult:
+    """Schedule the process as the highest ``realtime_priority`` of ``nodes`` asks; log it.
+
+    Every thread the process has gets SCHED_FIFO (:mod:`hydroservo_ros.scheduling`); a
+    refusal is a warning, and the process runs on at the default scheduler.
+    """
+    asked = [int(node.get_parameter('realtime_priority').value) for node in nodes
+             if node.has_parameter('realtime_priority')]
+    result = set_realtime_priority(max(asked, default=0))
+    if result.priority:
+        logger = nodes[0].get_logger()
+        (logger.info if result.applied else logger.warning)(f'scheduling: {result.describe()}')
+    return result
+
+
 def make_executor(kind: str, context: Any) -> Executor:
     """Return a new executor of ``kind`` ('events' or 'single') for ``context``.
 
@@ -792,6 +815,7 @@ def run_nodes(factories: Sequence[NodeFactory], args: list[str] | None = None,
     try:
         for name, factory in factories:
             nodes.append(factory())
+        apply_realtime_priority(nodes)
         freeze_startup_objects()
         spin_until_stopped(nodes, stop.event, executor)
     except (KeyboardInterrupt, ExternalShutdownException):

@@ -48,6 +48,12 @@ class SpinOptions:
         'events', '-', 'issue 10 (measured: 1/4 of the CPU of single at 1 kHz)',
         'events: rclpy.experimental.EventsExecutor (single where this rclpy lacks it); '
         'single: rclpy SingleThreadedExecutor', choices=EXECUTORS)
+    realtime_priority: int = param(
+        0, '-', 'ros2_control controller_manager thread_priority (50); can_bridge.yaml: 50',
+        'SCHED_FIFO priority of every thread of the process (1-99, Linux; needs root, '
+        'CAP_SYS_NICE or an rtprio limit, else a warning and the default scheduler); 0: the '
+        'default scheduler. Nodes composed in one process: the highest they ask for',
+        low=0, high=99)
 
 
 @dataclass(frozen=True)
@@ -186,7 +192,7 @@ class RecorderParams:
 
 
 #: Read-only parameters every node has (:class:`SpinOptions`).
-SPIN_READ_ONLY = ('executor',)
+SPIN_READ_ONLY = ('executor', 'realtime_priority')
 #: Read-only parameters of each node (dotted names, or prefixes ending with '.'): set them in
 #: the parameter file or with -p at start-up; ``ros2 param set`` refuses them.
 CONTROLLER_READ_ONLY = ('axis', 'clock_mode')

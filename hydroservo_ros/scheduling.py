@@ -1,0 +1,123 @@
+# Copyright 2026 hydroservo_ros contributors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""Real-time scheduling of a process: SCHED_FIFO for every thread it has (Linux).
+
+The rig's safety path (can_bridge, and the rig emulator standing in for the ECU) must keep
+its 2 ms frames and its watchdogs while other programs load the PC. At the default
+scheduler they do not: beside two busy loops on a 2-core machine the bridge sent 458 command
+frames a second instead of 500, 375 of 7000 intervals over two periods (p99 6.3 ms). At
+SCHED_FIFO priority 50, the same run gave 500.0 Hz, p99 2.12 ms, the longest interval
+2.63 ms (``bench --ros --rig``, docs/can.md). The same policy and default priority as
+ros2_control's controller_manager (``thread_priority: 50``), and like it this needs the
+right to ask: root, CAP_SYS_NICE, or an ``rtprio`` limit (``/etc/security/limits.conf``:
+``@realtime - rtprio 98``); without it the process runs on at the default scheduler, and
+the caller logs a warning.
+
+Every thread the process has when this runs gets the policy (the middleware's receive
+threads included: a command that waits in a normal-priority DDS thread is late too); threads
+started afterwards inherit it from the thread that starts them. The kernel's real-time
+throttling (``kernel.sched_rt_runtime_us``, 95 % by default) bounds what a runaway thread
+can take, and one Python process holds at most one core at a time (the GIL).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import os
+
+#: Highest SCHED_FIFO priority Linux offers.
+MAX_PRIORITY = 99
+
+
+@dataclass(frozen=True)
+class SchedulingResult:
+    """What :func:`set_realtime_priority` did.
+
+    Attributes:
+        priority: The priority asked for (0: none asked, nothing done).
+        threads: Threads that got it.
+        error: Why the process stays at the default scheduler; '' when it does not.
+    """
+
+    priority: int
+    threads: int
+    error: str = ''
+
+    @property
+    def applied(self) -> bool:
+        """Whether every thread runs at the priority asked for."""
+        return self.priority > 0 and not self.error
+
+    def describe(self) -> str:
+        """Return one log line on the outcome."""
+        if self.priority == 0:
+            return 'default scheduler (realtime_priority 0)'
+        if self.error:
+            return (f'realtime_priority {self.priority}: {self.error}; running at the default '
+                    'scheduler (grant root, CAP_SYS_NICE or an rtprio limit)')
+        return f'SCHED_FIFO priority {self.priority} on {self.threads} threads'
+
+
+def _thread_ids() -> list[int]:
+    try:
+        return sorted(int(tid) for tid in os.listdir('/proc/self/task'))
+    except OSError:
+        return [0]          # no /proc: the calling thread only
+
+
+def set_realtime_priority(priority: int) -> SchedulingResult:
+    """Put every thread of this process under SCHED_FIFO at ``priority`` (1-99; 0: nothing).
+
+    Args:
+        priority: SCHED_FIFO priority, 1 (lowest) to :data:`MAX_PRIORITY`; 0 leaves the
+            scheduling as it is.
+
+    Returns:
+        What was done; a refusal (no permission, not Linux) is reported, never raised.
+
+    Raises:
+        ValueError: ``priority`` outside 0-99.
+    """
+    valid = isinstance(priority, int) and not isinstance(priority, bool)
+    if not (valid and 0 <= priority <= MAX_PRIORITY):
+        raise ValueError(f'realtime_priority = {priority!r}: allowed 0 (off) to {MAX_PRIORITY}')
+    if priority == 0:
+        return SchedulingResult(0, 0)
+    if not hasattr(os, 'sched_setscheduler'):
+        return SchedulingResult(priority, 0, 'this platform has no sched_setscheduler')
+    param = os.sched_param(priority)
+    done = 0
+    for tid in _thread_ids():
+        try:
+            os.sched_setscheduler(tid, os.SCHED_FIFO, param)
+        except ProcessLookupError:
+            continue            # the thread ended meanwhile
+        except OSError as exc:
+            if done:            # a partial change is undone: one policy for the process
+                reset_scheduling()
+            return SchedulingResult(priority, 0, f'{type(exc).__name__}: {exc.strerror}')
+        done += 1
+    return SchedulingResult(priority, done)
+
+
+def reset_scheduling() -> None:
+    """Put every thread of this process back under the default scheduler (SCHED_OTHER)."""
+    if not hasattr(os, 'sched_setscheduler'):
+        return
+    for tid in _thread_ids():
+        try:
+            os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0))
+        except OSError:
+            pass
