@@ -35,9 +35,10 @@ Arguments (``ros2 launch hydroservo_ros sim.launch.py --show-args``):
   the same files (docs/ros.md, "Lockstep over ROS");
 * ``config_dir``: directory of the parameter files (default: the installed
   share/hydroservo_ros/config); ``controller_params``: another controller parameter file;
-* ``process``: separate (default: one process per node) | composed: plant_sim, the
-  reference(s) and the controller(s) in one process on one executor (``sim_graph``, the
-  same nodes, names, topics and parameters); the recorder stays a process of its own.
+* ``process``: composed (default): plant_sim, the reference(s) and the controller(s) in one
+  process on one executor (``sim_graph``, the same nodes, names, topics and parameters; the
+  layout that keeps 1 kHz on two cores, docs/ros.md) | separate: one process per node. The
+  recorder stays a process of its own.
 
 Which nodes, named how, with which parameters is :mod:`hydroservo_ros.graph`, for both
 process layouts: plant_sim gets config/bench.yaml (the bench model) and then
@@ -77,9 +78,9 @@ ARGUMENTS = (
     ('clock', 'realtime', 'realtime | lockstep: plant_sim advances one sample when the '
                           'controllers answered it and publishes /clock; every node runs '
                           'with use_sim_time'),
-    ('process', 'separate', 'separate | composed: plant_sim, reference(s) and controller(s) '
-                            'in one process on one executor (sim_graph); the same nodes and '
-                            'topics'),
+    ('process', 'composed', 'composed: plant_sim, reference(s) and controller(s) in one '
+                            'process on one executor (sim_graph; the same nodes and topics) '
+                            '| separate: one process per node'),
 )
 CLOCKS = graph.CLOCKS
 

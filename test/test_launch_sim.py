@@ -116,8 +116,11 @@ def test_sim_launch_tracks_like_lockstep(ros_package, ros2_cli, processes, tmp_p
               f'stop {time.monotonic() - stop_at:.1f} s')
     output = run.output()
     assert code == 0, f'ros2 launch exited with {code}\n{output[-4000:]}'
-    check_clean_exits(output, {'recorder', 'plant_sim', 'reference',
-                               f'{controller}_controller'})
+    # The default layout: the recorder and the composed graph, its nodes under their names.
+    check_clean_exits(output, {'recorder', 'sim_graph'})
+    assert output.count('process started with pid') == 2, output[-4000:]
+    for node in ('plant_sim', 'reference', f'{controller}_controller'):
+        assert f'[{node}]' in output, node
 
     cmp = compare_with_lockstep(bag, config, controller, axis, 1.0 / RATE, SINE, restarted)
     print(f'\n{controller} on {axis}: {cmp.summary()}; {timing}')
@@ -146,7 +149,7 @@ def test_sim_launch_drives_both_axes(ros_package, ros2_cli, processes, tmp_path)
     bag = tmp_path / 'bag'
     run = LaunchRun(processes, 'sim.launch.py', {
         'controller': 'smc', 'axis': 'both', 'profile': 'step', 'record': 'true',
-        'recorder': 'node', 'bag': str(bag), 'config_dir': str(config)})
+        'process': 'separate', 'recorder': 'node', 'bag': str(bag), 'config_dir': str(config)})
     for axis in ('compression', 'traction'):
         run.wait_for(f'[smc_controller_{axis}]: inputs fresh and finite for 0.1 s',
                      timeout=240.0)
@@ -220,7 +223,8 @@ def test_sim_launch_clock_lockstep_equals_the_in_process_run(ros_package, ros2_c
     bag = tmp_path / 'bag'
     run = LaunchRun(processes, 'sim.launch.py', {
         'controller': 'linear', 'axis': 'both', 'profile': 'sine', 'clock': 'lockstep',
-        'record': 'true', 'recorder': 'node', 'bag': str(bag), 'config_dir': str(CONFIG)})
+        'process': 'separate', 'record': 'true', 'recorder': 'node', 'bag': str(bag),
+        'config_dir': str(CONFIG)})
     run.wait_for('lockstep on /clock, waiting for the commands of compression, traction',
                  timeout=240.0)
     for axis in AXES:
