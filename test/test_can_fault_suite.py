@@ -174,6 +174,10 @@ def analyse(result: dict[str, Any], frames: Frames) -> dict[str, dict[str, Any]]
             procs = [p for p in result['processes'] if p['name'] == 'smc_controller']
             ready = _ready_time(procs[-1]['log']) if len(procs) > 1 else None
             m['restart_start_up'] = None if ready is None else ready - rec['t_clear']
+            first = (_log_time(procs[-1]['log'], 'INFO', 'first /compression/position sample',
+                               0.0) if len(procs) > 1 else None)
+            m['restart_first_position'] = (None if first is None or ready is None
+                                           else first - ready)
             t_clear = ready if ready is not None else end
         m['t_clear'] = t_clear
         window = frames.between(t_fault, t_clear)
@@ -224,7 +228,8 @@ def format_table(metrics: dict[str, dict[str, Any]]) -> str:
     """Return the measured numbers as a text table (times in s)."""
     keys = ('latency', 'moving_before_neutral', 'moving_after_neutral', 'frames_during',
             'recovery', 'first_after_clear', 'neutral_frames', 'rate_hz', 'load',
-            'last_sensor_before', 'sensor_loss_logged', 'restart_start_up')
+            'last_sensor_before', 'sensor_loss_logged', 'restart_start_up',
+            'restart_first_position')
     rows = [' | '.join(['fault', *keys])]
     for name, m in metrics.items():
         rows.append(' | '.join([name] + [_fmt(m.get(k)) for k in keys]))
@@ -244,6 +249,10 @@ def strict_missed(metrics: dict[str, dict[str, Any]]) -> list[str]:
         bound = RESTART_RECOVERY if fault == 'controller_killed' else RECOVERY
         if recovery is None or recovery > bound:
             out.append(f'{fault}: control back after {_fmt(recovery)} s > {bound} s')
+    first = metrics.get('controller_killed', {}).get('restart_first_position')
+    if first is None or first > RESTART_RECOVERY:
+        out.append(f'controller_killed: first position after {_fmt(first)} s > '
+                   f'{RESTART_RECOVERY} s')
     loss = metrics.get('rig_killed', {}).get('sensor_loss_logged')
     if loss is None or loss > SENSOR_BOUND:
         out.append(f'rig_killed: sensor loss entered after {_fmt(loss)} s > {SENSOR_BOUND} s')
@@ -335,6 +344,9 @@ def test_control_comes_back(suite, fault):
              else RECOVERY)
     assert m['recovery'] is not None and m['recovery'] <= bound, \
         f'{fault}: control back after {_fmt(m["recovery"])} s > {bound} s\n{suite["report"]}'
+    if fault == 'controller_killed':     # the new controller receives positions
+        first = m['restart_first_position']
+        assert first is not None and first <= bound, suite['report']
 
 
 def test_rig_killed_the_bridge_enters_sensor_loss_by_itself(suite):
@@ -394,7 +406,7 @@ def test_the_bridge_and_the_rig_run_under_sched_fifo(suite):
     # the network namespace), which may ask for it. Every start of each, restarts included.
     texts = {'can_bridge': '[can_bridge]: scheduling: SCHED_FIFO priority 50 on ',
              'rig': 'rig-emulator scheduling: SCHED_FIFO priority 50 on '}
-    seen = {name: 0 for name in texts}
+    seen = dict.fromkeys(texts, 0)
     for proc in suite['result']['processes']:
         if proc['name'] in texts:
             log = Path(proc['log']).read_text(errors='replace')

@@ -120,6 +120,8 @@ def test_each_command_carries_the_stamp_of_the_sample_it_answers(ros, tmp_path):
     sent = [rig.position_stamp_ns - (199 - k) * 1_000_000 for k in range(200)]
     answered = [s for s in rig.command_stamps()[before:] if s in set(sent)]
     assert answered == sent                          # one per sample, in order, its stamp
+    # The first position is logged, once (a restarted controller's wait for data shows).
+    assert len(ros.logs(name=NAME, contains=f'first /{AXIS}/position sample received')) == 1
     assert any(u != 0.0 for u in rig.commands()[-100:])   # the neutral ones and the computed
 
 

@@ -306,6 +306,8 @@ class ControllerNode(BenchNode):
     def _on_position(self, msg: Any) -> None:
         try:
             t = now_ns(self)
+            if self._meas_ns[POSITION] < 0:       # (a start-up with no positions shows here)
+                self.get_logger().info(f'first {topics.position(self.axis)} sample received')
             self._meas[POSITION] = joint_value(msg, self.axis)
             self._meas_ns[POSITION] = t
             if self._lockstep:
