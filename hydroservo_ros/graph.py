@@ -166,6 +166,21 @@ def controller_specs(directory: str | os.PathLike, controller: str = 'smc',
     return specs
 
 
+def with_realtime_priority(specs: list[NodeSpec], priority: int) -> list[NodeSpec]:
+    """Return ``specs`` with ``realtime_priority`` (SCHED_FIFO, 1-99) set last; 0: as they are.
+
+    Raises:
+        ValueError: a priority outside 0-99, naming the launch argument.
+    """
+    if isinstance(priority, bool) or not isinstance(priority, int) or not 0 <= priority <= 99:
+        raise ValueError(f'realtime_priority = {priority!r}: allowed 0 (the default '
+                         'scheduler) to 99')
+    if not priority:
+        return specs
+    return [NodeSpec(s.executable, s.name, s.parameters + ({'realtime_priority': priority},))
+            for s in specs]
+
+
 def sim_specs(directory: str | os.PathLike, controller: str = 'smc', variant: str = 'sigmoid',
               axis: str = 'compression', profile: str = 'sine', clock: str = 'realtime',
               controller_params: str | os.PathLike = '') -> list[NodeSpec]:

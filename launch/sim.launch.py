@@ -78,6 +78,10 @@ ARGUMENTS = (
     ('clock', 'realtime', 'realtime | lockstep: plant_sim advances one sample when the '
                           'controllers answered it and publishes /clock; every node runs '
                           'with use_sim_time'),
+    ('realtime_priority', '0', 'SCHED_FIFO priority (1-99) of plant_sim, the reference(s) '
+                               'and the controller(s): every thread of their processes (root, '
+                               'CAP_SYS_NICE or an rtprio limit, else a warning); 0: the '
+                               'default scheduler'),
     ('process', 'composed', 'composed: plant_sim, reference(s) and controller(s) in one '
                             'process on one executor (sim_graph; the same nodes and topics) '
                             '| separate: one process per node'),
@@ -116,6 +120,19 @@ GRAPH_ARGUMENTS = {'controller': CONTROLLERS, 'variant': VARIANTS, 'axis': AXES 
 def graph_choices(context) -> dict:
     """Return the graph's choices (controller, variant, axis, profile, clock), checked."""
     return {name: choice(context, name, allowed) for name, allowed in GRAPH_ARGUMENTS.items()}
+
+
+def realtime_priority(context) -> int:
+    """Return ``realtime_priority`` as an int, or raise naming the argument and its range."""
+    text = LaunchConfiguration('realtime_priority').perform(context).strip()
+    try:
+        value = int(text)
+    except ValueError:
+        value = None
+    if value is None or not 0 <= value <= 99:
+        raise RuntimeError(f'realtime_priority:={text!r}: allowed 0 (the default scheduler) '
+                           'to 99')
+    return value
 
 
 def clock_parameters(context, clock_mode: bool = True) -> dict:
@@ -160,8 +177,9 @@ def spec_nodes(specs) -> list:
 def controller_actions(context, directory: str) -> list:
     """Return the reference(s) and controller(s) alone (rig.launch.py: the bus is the plant)."""
     choices = graph_choices(context)
-    return spec_nodes(graph.controller_specs(directory, controller_params=controller_params(
-        context), **choices))
+    return spec_nodes(graph.with_realtime_priority(graph.controller_specs(
+        directory, controller_params=controller_params(context), **choices),
+        realtime_priority(context)))
 
 
 def graph_actions(context, directory: str) -> list:
@@ -176,13 +194,16 @@ def graph_actions(context, directory: str) -> list:
     if choice(context, 'process', graph.PROCESSES) == 'composed':
         arguments = [f'--{name.replace("_", "-")}={value}' for name, value in choices.items()]
         arguments.append(f'--config-dir={directory}')
+        arguments.append(f'--realtime-priority={realtime_priority(context)}')
         if extra:
             arguments.append(f'--controller-params={extra}')
         # No name, no parameters: a node name or a dict given to the process would reach
         # every node in it (global arguments); sim_graph gives each node its own.
         return [Node(package=PACKAGE, executable='sim_graph', output='screen',
                      arguments=arguments)]
-    return spec_nodes(graph.sim_specs(directory, controller_params=extra, **choices))
+    return spec_nodes(graph.with_realtime_priority(
+        graph.sim_specs(directory, controller_params=extra, **choices),
+        realtime_priority(context)))
 
 
 def _setup(context, *args, **kwargs) -> list:

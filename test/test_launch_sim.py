@@ -293,3 +293,15 @@ def test_sim_launch_composed_lockstep_equals_the_in_process_run(ros_package, ros
     # From the first recorded sample to the last the nodes answered (the last 50: stopped).
     assert figures['samples_recorded'] > 1000, figures
     assert figures['max_abs_dx_m'] < 1e-9 and figures['max_abs_du'] < 1e-9, figures
+
+
+@pytest.mark.parametrize('value', ['100', 'fifty'])
+def test_sim_launch_refuses_a_bad_realtime_priority(ros_package, ros2_cli, processes, value):
+    """``realtime_priority:=`` outside 0-99 fails the launch in one line naming it."""
+    run = LaunchRun(processes, 'sim.launch.py', {'realtime_priority': value})
+    code = run.proc.proc.wait(timeout=120)
+    output = run.output()
+    assert code != 0, output[-4000:]
+    assert f"realtime_priority:='{value}': allowed 0 (the default scheduler) to 99" in output, \
+        output[-4000:]
+    assert 'process started with pid' not in output, output[-4000:]

@@ -52,6 +52,8 @@ TIMING_LIMIT = 25.0   # control periods: the timing monitor's limits there (inte
 NS = 1_000_000_000
 SPUN = {'events': 'EventsExecutor', 'single': 'SingleThreadedExecutor'}
 AXES = ('compression', 'traction')
+#: SCHED_FIFO priority the first run of the signal test asks for.
+PRIORITY = 30
 
 
 def sim_graph(processes, *args):
@@ -77,7 +79,7 @@ CASES = [(executor, signum) for executor in EXECUTORS
 class Run:
     """One composed graph in a ROS domain of its own, and a probe graph in the same domain."""
 
-    def __init__(self, processes, domain, config, executor, signum):
+    def __init__(self, processes, domain, config, executor, signum, *extra):
         from ros_harness import RosGraph
         from sensor_msgs.msg import JointState
         self.executor, self.signum = executor, signum
@@ -88,7 +90,7 @@ class Run:
             self.commands = {axis: self.ros.collect(topics.valve_cmd(axis), JointState)
                              for axis in AXES}
             self.proc = sim_graph(processes, '--axis', 'both', '--config-dir', str(config),
-                                  '--executor', executor)
+                                  '--executor', executor, *extra)
         finally:
             os.environ['ROS_DOMAIN_ID'] = previous
 
@@ -121,10 +123,13 @@ def test_composed_graph_publishes_the_graph_and_stops_with_neutral_commands(proc
     domains = random.SystemRandom().sample(range(101, 233), len(CASES))
     runs = []
     try:
-        for domain, (executor, signum) in zip(domains, CASES):
-            runs.append(Run(processes, domain, slow_config, executor, signum))
+        for index, (domain, (executor, signum)) in enumerate(zip(domains, CASES)):
+            # The first asks for SCHED_FIFO (--realtime-priority, every node's parameter).
+            extra = ('--realtime-priority', str(PRIORITY)) if index == 0 else ()
+            runs.append(Run(processes, domain, slow_config, executor, signum, *extra))
         assert spin_all(runs, lambda: all(r.commanding() for r in runs), 120.0), \
             [(r, r.proc.output()[-2000:]) for r in runs if not r.commanding()]
+        _check_scheduling(runs[0].proc.pid, runs[0].proc.output())
         # One process: the nodes of the separate graph, every topic of the table (the graph
         # information follows the data by a moment).
         table = set(topics.all_topics(AXES))
@@ -161,6 +166,17 @@ def test_composed_graph_publishes_the_graph_and_stops_with_neutral_commands(proc
             run.ros.close()
 
 
+def _check_scheduling(pid, out):
+    """Every thread of ``pid`` under SCHED_FIFO at PRIORITY, as logged; or the refusal."""
+    policies = {(os.sched_getscheduler(int(tid)), os.sched_getparam(int(tid)).sched_priority)
+                for tid in os.listdir(f'/proc/{pid}/task')}
+    if f'realtime_priority {PRIORITY}: ' in out:      # no right to ask: logged, unchanged
+        assert policies == {(os.SCHED_OTHER, 0)}, (policies, out)
+    else:
+        assert f'scheduling: SCHED_FIFO priority {PRIORITY} on ' in out, out
+        assert policies == {(os.SCHED_FIFO, PRIORITY)}, policies
+
+
 def test_a_bad_parameter_of_one_node_fails_the_start_in_one_line(processes, tmp_path):
     bad = tmp_path / 'smc.yaml'
     bad.write_text((CONFIG / 'smc_controller.yaml').read_text().replace('kp: 4.5', 'kp: 4'))
@@ -173,10 +189,14 @@ def test_a_bad_parameter_of_one_node_fails_the_start_in_one_line(processes, tmp_
     assert 'Traceback' not in out, out
 
 
-def test_a_bad_option_is_argparse_exit_code_2(processes):
-    proc = sim_graph(processes, '--axis', 'sideways')
+@pytest.mark.parametrize('option, message', [
+    (('--axis', 'sideways'), "invalid choice: 'sideways'"),
+    (('--realtime-priority', '100'), 'realtime_priority = 100: allowed 0 (the default '
+                                     'scheduler) to 99')])
+def test_a_bad_option_is_exit_code_2_naming_it(processes, option, message):
+    proc = sim_graph(processes, *option)
     assert proc.proc.wait(timeout=60) == 2, proc.output()
-    assert "invalid choice: 'sideways'" in proc.output()
+    assert message in proc.output()
 
 
 @pytest.mark.slow

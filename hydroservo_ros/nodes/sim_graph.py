@@ -92,6 +92,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument('--controller-params', type=Path, default=None,
                    help='controller parameter file (default: <config-dir>/'
                         '<controller>_controller.yaml)')
+    p.add_argument('--realtime-priority', type=int, default=0, metavar='N',
+                   help="SCHED_FIFO priority of the process, 1-99, set as every node's "
+                        'realtime_priority parameter; 0: the default scheduler (default)')
     p.add_argument('--executor', choices=EXECUTORS, default=None,
                    help="the process's executor, set as every node's executor parameter "
                         "(default: the nodes' parameter files, events if they say nothing)")
@@ -113,7 +116,7 @@ def specs(options: argparse.Namespace) -> list[graph.NodeSpec]:
     if options.executor is not None:
         out = [graph.NodeSpec(s.executable, s.name,
                               s.parameters + ({'executor': options.executor},)) for s in out]
-    return out
+    return graph.with_realtime_priority(out, options.realtime_priority)
 
 
 def build_order(nodes: list[graph.NodeSpec]) -> list[graph.NodeSpec]:
