@@ -70,7 +70,7 @@ def test_bench_ros_runs_the_graph_and_prints_its_figures():
     assert lockstep['max_abs_dx_m'] < 1e-9 and lockstep['max_abs_du'] < 1e-9, lockstep
     assert 0.0 < lockstep['real_time_factor'] < 100.0
     assert set(lockstep['cpu_percent']) == set(run['cpu_percent'])
-    assert run['executor'] == 'events'
+    assert run['executor'] == 'events' and run['realtime_priority'] == 0
     assert run['exit_codes'] == dict.fromkeys(run['exit_codes'], 0)
     assert set(run['cpu_percent']) == {'recorder', 'plant_sim', 'smc_controller', 'reference'}
     assert all(0.0 < cpu < 200.0 for cpu in run['cpu_percent'].values()), run['cpu_percent']
@@ -85,3 +85,11 @@ def test_bench_ros_runs_the_graph_and_prints_its_figures():
     assert tracking['controller'] == 'smc_ff_sigmoid'
     assert 1.0 < tracking['lockstep_max_abs_error_mm'] < 10.0
     assert tracking['max_abs_error_mm'] > 0.0
+
+
+def test_bench_ros_refuses_a_bad_realtime_priority():
+    result = subprocess.run(
+        [sys.executable, '-m', 'hydroservo_ros', 'bench', '--ros', '--realtime-priority', '100'],
+        capture_output=True, text=True, timeout=120)
+    assert result.returncode == 2, result.stderr[-3000:]
+    assert '--realtime-priority 100: allowed 0 (the default scheduler) to 99' in result.stderr

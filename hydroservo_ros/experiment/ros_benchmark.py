@@ -96,6 +96,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Declare the options of ``bench --ros`` (next to those of ``bench``)."""
     parser.add_argument('--ros', action='store_true',
                         help='measure the real-time ROS graph instead (needs rclpy)')
+    parser.add_argument('--realtime-priority', type=int, default=0, metavar='N',
+                        help="--ros: SCHED_FIFO priority (1-99) of the graph's nodes in the "
+                             'real-time runs (the recorder and lockstep runs: the default '
+                             'scheduler); needs root, CAP_SYS_NICE or an rtprio limit '
+                             '(default: 0, the default scheduler)')
     parser.add_argument('--executors', default='events,single',
                         help='--ros: executors to run, comma separated, from events and '
                              'single (default: %(default)s)')
@@ -193,7 +198,7 @@ def _wait_for(proc: Process, text: str, timeout: float) -> None:
 
 
 def composed_argv(config: Path, controller: str, executor: str,
-                  extra_params: Path | None = None) -> list[str]:
+                  extra_params: Path | None = None, priority: int = 0) -> list[str]:
     """Return the sim_graph command of the graph ``run_graph`` runs as separate processes.
 
     The same files and choices: the controller's variant and the reference's profile as its
@@ -207,7 +212,8 @@ def composed_argv(config: Path, controller: str, executor: str,
     profile = read_ros_params(config / 'reference.yaml', 'reference').get('profile', {})
     argv = [sys.executable, '-m', 'hydroservo_ros.nodes.sim_graph', '--controller', controller,
             '--axis', 'compression', '--profile', str(profile.get('kind', 'sine')),
-            '--config-dir', str(config), '--executor', executor]
+            '--config-dir', str(config), '--executor', executor,
+            '--realtime-priority', str(priority)]
     if 'variant' in law:
         argv += ['--variant', str(law['variant'])]
     if extra_params is None:
@@ -216,14 +222,16 @@ def composed_argv(config: Path, controller: str, executor: str,
 
 
 def run_graph(config: Path, controller: str, executor: str, duration: float,
-              work: Path, lockstep: bool = False, process: str = 'separate') -> dict[str, Any]:
+              work: Path, lockstep: bool = False, process: str = 'separate',
+              priority: int = 0) -> dict[str, Any]:
     """Run the graph once; return the bag path, CPU per process and the exit codes.
 
     With ``lockstep`` every node runs with use_sim_time and ``clock_mode: lockstep``; the run
     lasts until plant_sim logs the end of ``duration`` s of simulated time (its
     ``lockstep_end_time``), and its log line gives the speed. With ``process='composed'``
     plant_sim, the controller and the reference are one process, ``sim_graph``
-    (:func:`composed_argv`).
+    (:func:`composed_argv`). ``priority``: the graph's nodes' ``realtime_priority``
+    (SCHED_FIFO; the recorder keeps the default scheduler).
     """
     env = _env()
     work.mkdir(parents=True, exist_ok=True)
@@ -238,6 +246,8 @@ def run_graph(config: Path, controller: str, executor: str, duration: float,
         for f in files[name]:
             args += ['--params-file', str(config / f)]
         args += ['-p', f'executor:={executor}', *extra]
+        if priority and name != 'recorder':
+            args += ['-p', f'realtime_priority:={priority}']
         if lockstep:
             args += ['-p', 'use_sim_time:=true']
             if name != 'recorder':
@@ -258,7 +268,7 @@ def run_graph(config: Path, controller: str, executor: str, duration: float,
                 extra.write_text(f'plant_sim:\n  ros__parameters:\n    lockstep_end_time: '
                                  f'{end_time!r}\n    lockstep_wait_for: recorder\n')
             procs['sim_graph'] = Process('sim_graph', composed_argv(
-                config, controller, executor, extra), work / 'sim_graph.log', env)
+                config, controller, executor, extra, priority), work / 'sim_graph.log', env)
             plant = controller_proc = reference = procs['sim_graph']
         else:
             plant = procs['plant_sim'] = start('plant_sim')
@@ -498,6 +508,9 @@ def _cases(args: argparse.Namespace) -> list[tuple[str, str, bool]]:
             raise RuntimeError(f'{option}: unknown {", ".join(bad)} (allowed: '
                                f'{", ".join(allowed)})')
         return values
+    if not 0 <= args.realtime_priority <= 99:
+        raise RuntimeError(f'--realtime-priority {args.realtime_priority}: allowed 0 (the '
+                           'default scheduler) to 99')
     clocks = listed(args.clocks, '--clocks', ('realtime', 'lockstep'))
     layouts = listed(args.process, '--process', ('separate', 'composed'))
     executors = listed(args.executors, '--executors', ('events', 'single'))
@@ -530,10 +543,12 @@ def ros_benchmark(args: argparse.Namespace) -> dict[str, Any]:
             if (work / 'bag').exists():
                 raise RuntimeError(f'{work / "bag"} exists: choose another --keep directory')
             load = os.getloadavg()
+            priority = 0 if lockstep else args.realtime_priority
             run = run_graph(config, args.node_controller, executor, args.duration, work,
-                            lockstep, process)
+                            lockstep, process, priority)
             cpu = run['cpu_percent']
-            common = {'process': process, 'executor': executor, 'cpu_percent': cpu,
+            common = {'process': process, 'executor': executor, 'realtime_priority': priority,
+                      'cpu_percent': cpu,
                       'cpu_percent_total': sum(cpu.values()),
                       'cpu_percent_graph': sum(v for k, v in cpu.items() if k != 'recorder'),
                       'exit_codes': run['exit_codes'],
