@@ -321,22 +321,26 @@ def _diagnostic_values(reader: Any, name: str,
                        times: list[int] | None = None) -> list[dict[str, str]]:
     """Return the key/values of every /diagnostics status called ``name``, in order.
 
-    ``times``, if given, gets the bag receive time [ns] of each.
+    ``times``, if given, gets the time [ns] of each: the array's header stamp (the node's
+    clock when it published; a recorder that lags takes the reports in late, and rates
+    over its receive times came out 1.2 times too high once), else the bag receive time.
     """
     conns = [c for c in reader.connections if c.topic == topics.DIAGNOSTICS]
     out = []
     for conn, t, raw in reader.messages(connections=conns):
-        for status in reader.deserialize(raw, conn.msgtype).status:
+        array = reader.deserialize(raw, conn.msgtype)
+        stamp = array.header.stamp.sec * NS + array.header.stamp.nanosec
+        for status in array.status:
             if status.name == name:
                 out.append({kv.key: kv.value for kv in status.values})
                 if times is not None:
-                    times.append(t)
+                    times.append(stamp or t)
     return out
 
 
 def _answered_rate(statuses: list[dict[str, str]], times: list[int], start_ns: int,
                    end_ns: int) -> float | None:
-    """Return the samples the controller answered per second in [start_ns, end_ns] (receipt).
+    """Return the samples the controller answered per second in [start_ns, end_ns].
 
     From its own counts (``computed`` + ``neutral``: one command per position sample it
     received) in its first and last /diagnostics status of the window; None with fewer than
