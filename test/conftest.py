@@ -146,6 +146,23 @@ def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
 # test/ros_harness.py: the graph (context, executor, a probe node that talks to the node under
 # test through DDS only) and real node processes.
 
+@pytest.fixture(autouse=True)
+def _default_scheduler() -> Iterator[None]:
+    """Fail a test that leaves this process under a real-time policy, and undo it.
+
+    A node's or the rig emulator's ``realtime_priority`` (config/can_bridge.yaml: 50) is for
+    their own processes. Run in this one, it would put the test process and every process
+    it starts (the overload test's busy loops too) under SCHED_FIFO: once, in a CI-like run,
+    two such busy loops starved the machine.
+    """
+    yield
+    if hasattr(os, 'sched_getscheduler') and os.sched_getscheduler(0) != os.SCHED_OTHER:
+        from hydroservo_ros.scheduling import reset_scheduling
+        reset_scheduling()
+        pytest.fail('the test left the test process under a real-time scheduling policy '
+                    '(realtime_priority of a node or the emulator run in this process)')
+
+
 @pytest.fixture
 def ros(processes: Any) -> Iterator[Any]:
     """Yield a :class:`ros_harness.RosGraph` on real rclpy; destroyed after the test.

@@ -724,13 +724,20 @@ def test_bridge_and_emulator_in_lockstep_on_a_shared_clock():
 
 
 def test_emulator_cli_runs_on_virtual(capsys):
+    # In this process: --realtime-priority 0 keeps the test process at the default scheduler
+    # (the shipped file asks for SCHED_FIFO 50).
     assert emulator_cli.main(['--interface', 'virtual', '--channel', channel('cli'),
-                              '--duration', '0.2']) == 0
+                              '--duration', '0.2', '--realtime-priority', '0']) == 0
     out = capsys.readouterr().out
     assert 'rig-emulator stopped' in out and 'frames_tx=' in out
+    assert 'scheduling' not in out
     assert emulator_cli.main(['--interface', 'virtual', '--channel', channel('cli'),
-                              '--dbc', '/nonexistent/bench.dbc', '--duration', '0.1']) == 2
+                              '--dbc', '/nonexistent/bench.dbc', '--duration', '0.1',
+                              '--realtime-priority', '0']) == 2
     assert 'file not found' in capsys.readouterr().err
+    assert emulator_cli.main(['--interface', 'virtual', '--channel', channel('cli'),
+                              '--duration', '0.1', '--realtime-priority', '100']) == 2
+    assert 'realtime_priority' in capsys.readouterr().err
 
 
 def test_configure_failures_are_explicit(tmp_path):

@@ -73,7 +73,7 @@ from hydroservo_ros.can.bridge import (BridgeParams, default_config_dir, load_br
                                        open_bus, resolve_config_file)
 from hydroservo_ros.can.codec import BusMapping, FrameCodec, FrameStatus, load_database
 from hydroservo_ros.model.measurement import AXES, AxisMeasurement
-from hydroservo_ros.params import load_params, param, ParameterError
+from hydroservo_ros.params import from_mapping, load_params, param, ParameterError
 from hydroservo_ros.scheduling import set_realtime_priority
 import yaml
 
@@ -492,6 +492,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--config', help='parameter file with can_bridge (mapping) and '
                         'rig_emulator sections (default: config/can_bridge.yaml)')
     parser.add_argument('--bench', help='bench parameter file (default: config/bench.yaml)')
+    parser.add_argument('--realtime-priority', type=int, metavar='N',
+                        help='SCHED_FIFO priority of this process, 1-99, 0: the default '
+                             'scheduler (default: realtime_priority of --config)')
     parser.add_argument('--duration', type=float, help='seconds to run (default: until '
                         'SIGINT (Ctrl-C) or SIGTERM)')
 
@@ -525,6 +528,9 @@ def _run(args: argparse.Namespace, stop: _StopOnSignal) -> int:
             changes['dbc_file'] = str(Path(changes['dbc_file']).expanduser().resolve())
         bridge = dataclasses.replace(bridge, **changes)
         params = load_emulator_params(config)
+        if args.realtime_priority is not None:
+            params = from_mapping(EmulatorParams, {**dataclasses.asdict(params),
+                                                   'realtime_priority': args.realtime_priority})
         plant = BenchPlant(load_bench(args.bench))
         if bridge.interface == 'udp_multicast':
             print('warning: udp_multicast sends IP datagrams; use it only inside a private '
