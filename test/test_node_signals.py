@@ -45,3 +45,42 @@ def test_repeated_sigint_exits_cleanly(processes):
     assert signals >= 2, f'the node exited after the first SIGINT already: {out}'
     assert code == 0, f'exit code {code} after {signals} SIGINTs:\n{out}'
     assert 'Traceback' not in out and 'KeyboardInterrupt' not in out, out
+
+
+@pytest.mark.parametrize('where', ['nodes', 'emulator'])
+def test_a_second_signal_inside_the_first_handlers_event_set_returns(where):
+    """The CI hang: a second SIGINT while the first handler held the stop Event's lock.
+
+    Signal handlers run in the main thread between two bytecodes, so a second signal can
+    interrupt the first handler inside ``Event.set``; a second ``Event.set`` then waits for
+    the lock the same thread holds. Here the lock is held, as the first handler held it,
+    and the second signal's handler must return.
+    """
+    import threading
+    if where == 'nodes':
+        from hydroservo_ros.nodes.common import _StopFlag
+        flag = _StopFlag()
+        event = flag.event
+    else:
+        from hydroservo_ros.can.emulator import _StopOnSignal
+
+        class Emulator:
+
+            def __init__(self):
+                self.event = threading.Event()
+
+            def request_stop(self):
+                self.event.set()
+        flag, emulator = _StopOnSignal(), Emulator()
+        flag.attach(emulator)
+        event = emulator.event
+    flag.signum = signal.SIGINT                  # the first handler got this far
+
+    def second_signal():
+        with event._cond:                        # ... and is inside Event.set
+            flag._handle(signal.SIGTERM, None)
+    thread = threading.Thread(target=second_signal, daemon=True)
+    thread.start()
+    thread.join(5.0)
+    assert not thread.is_alive(), 'the second handler waits for the lock its thread holds'
+    assert flag.signum == signal.SIGINT

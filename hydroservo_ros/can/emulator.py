@@ -477,6 +477,10 @@ class _StopOnSignal:
         self._previous.clear()
 
     def _handle(self, signum: int, frame: object) -> None:
+        # The first signal only: a second one inside the first handler's Event.set would
+        # wait forever for the lock this thread holds (hydroservo_ros.nodes.common._StopFlag).
+        if self.signum is not None:
+            return
         self.signum = signum
         if self._emulator is not None:
             self._emulator.request_stop()

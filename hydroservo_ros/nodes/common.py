@@ -629,7 +629,13 @@ class _StopFlag:
         # Never raise here: the handler runs between two bytecodes of whatever Python code is
         # running, under the EventsExecutor inside a callback, which would turn a second
         # Ctrl-C into a FATAL callback exception with a traceback. The loop sees the flag
-        # within STOP_POLL_PERIOD.
+        # within STOP_POLL_PERIOD. Only the first signal sets the event: a second one (launch
+        # and the test or terminal both send SIGINT to the process group) can come while the
+        # first handler is inside Event.set, and Event.set again would wait for the lock
+        # that the interrupted frame of this same thread holds, forever (seen in CI: a
+        # composed graph deaf to SIGINT and SIGTERM until launch killed it).
+        if self.signum is not None:
+            return
         self.signum = signum
         self.event.set()
 
