@@ -170,12 +170,11 @@ def with_realtime_priority(specs: list[NodeSpec], priority: int) -> list[NodeSpe
     """Return ``specs`` with ``realtime_priority`` (SCHED_FIFO, 1-99) set last; 0: as they are.
 
     Raises:
-        ValueError: a priority outside 0-99, naming the launch argument.
+        ValueError: a priority outside 0-99
+            (:func:`hydroservo_ros.scheduling.check_realtime_priority`).
     """
-    if isinstance(priority, bool) or not isinstance(priority, int) or not 0 <= priority <= 99:
-        raise ValueError(f'realtime_priority = {priority!r}: allowed 0 (the default '
-                         'scheduler) to 99')
-    if not priority:
+    from hydroservo_ros.scheduling import check_realtime_priority
+    if not check_realtime_priority(priority):
         return specs
     return [NodeSpec(s.executable, s.name, s.parameters + ({'realtime_priority': priority},))
             for s in specs]

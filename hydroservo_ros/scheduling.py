@@ -70,6 +70,24 @@ class SchedulingResult:
         return f'SCHED_FIFO priority {self.priority} on {self.threads} threads'
 
 
+def check_realtime_priority(priority: object, label: str | None = None) -> int:
+    """Return ``priority`` if it is an int from 0 to :data:`MAX_PRIORITY`, else raise.
+
+    Args:
+        priority: The value asked for.
+        label: How the error names it (default ``realtime_priority = <value>``), e.g. as
+            the launch argument or command-line option it came from.
+
+    Raises:
+        ValueError: naming the value and the allowed range.
+    """
+    valid = isinstance(priority, int) and not isinstance(priority, bool)
+    if not (valid and 0 <= priority <= MAX_PRIORITY):
+        raise ValueError(f'{label or f"realtime_priority = {priority!r}"}: allowed 0 (the '
+                         f'default scheduler) to {MAX_PRIORITY}')
+    return priority
+
+
 def _thread_ids() -> list[int]:
     try:
         return sorted(int(tid) for tid in os.listdir('/proc/self/task'))
@@ -90,10 +108,7 @@ def set_realtime_priority(priority: int) -> SchedulingResult:
     Raises:
         ValueError: ``priority`` outside 0-99.
     """
-    valid = isinstance(priority, int) and not isinstance(priority, bool)
-    if not (valid and 0 <= priority <= MAX_PRIORITY):
-        raise ValueError(f'realtime_priority = {priority!r}: allowed 0 (off) to {MAX_PRIORITY}')
-    if priority == 0:
+    if check_realtime_priority(priority) == 0:
         return SchedulingResult(0, 0)
     if not hasattr(os, 'sched_setscheduler'):
         return SchedulingResult(priority, 0, 'this platform has no sched_setscheduler')

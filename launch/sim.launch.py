@@ -124,15 +124,13 @@ def graph_choices(context) -> dict:
 
 def realtime_priority(context) -> int:
     """Return ``realtime_priority`` as an int, or raise naming the argument and its range."""
+    from hydroservo_ros.scheduling import check_realtime_priority
     text = LaunchConfiguration('realtime_priority').perform(context).strip()
     try:
-        value = int(text)
-    except ValueError:
-        value = None
-    if value is None or not 0 <= value <= 99:
-        raise RuntimeError(f'realtime_priority:={text!r}: allowed 0 (the default scheduler) '
-                           'to 99')
-    return value
+        return check_realtime_priority(int(text) if text.lstrip('-').isdigit() else text,
+                                       f'realtime_priority:={text!r}')
+    except ValueError as exc:
+        raise RuntimeError(str(exc)) from None
 
 
 def clock_parameters(context, clock_mode: bool = True) -> dict:

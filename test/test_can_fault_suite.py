@@ -44,9 +44,10 @@ Per fault, from the issue:
   bridges stopped by SIGTERM and SIGINT (which log their neutral shutdown).
 
 The tests hold the issue's bounds as they are, but one: a killed and restarted controller
-may take 1 s more (RESTART_ALLOWANCE). Its first position comes when Fast DDS' shared memory
-lets it (the publishers write for a while into the killed process's unlinked port: docs/can.md,
-eProsima/Fast-DDS #4737), 2.2-2.5 s after its start-up line in this session's runs. Before
+may take 1 s more (RESTART_ALLOWANCE). Its inputs come when Fast DDS' shared memory lets
+them (the publishers write for a while into the killed process's unlinked port: docs/can.md,
+eProsima/Fast-DDS #4737): control came back 2.2-2.7 s after its start-up line (the first
+position after 1.0 s, the reference 1.7 s later) in the runs of the stop that wrote this. Before
 the bridge and the rig emulator ran under SCHED_FIFO (config/can_bridge.yaml
 ``realtime_priority: 50``), a loaded 2-core machine went past the latency and recovery bounds
 in 3 of 10 runs and the tests allowed 10 ms and 1 s more; beside two busy loops the bridge's

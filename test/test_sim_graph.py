@@ -41,6 +41,7 @@ import time
 
 from hydroservo_ros import graph, topics
 from hydroservo_ros.nodes.options import EXECUTORS
+from node_checks import SPUN
 import pytest
 from ros_harness import CONFIG
 
@@ -50,7 +51,6 @@ MODULE = 'hydroservo_ros.nodes.sim_graph'
 RATE = 50.0           # Hz: the signal runs (plant, reference, control period)
 TIMING_LIMIT = 25.0   # control periods: the timing monitor's limits there (interval, gap, delay)
 NS = 1_000_000_000
-SPUN = {'events': 'EventsExecutor', 'single': 'SingleThreadedExecutor'}
 AXES = ('compression', 'traction')
 #: SCHED_FIFO priority the first run of the signal test asks for.
 PRIORITY = 30

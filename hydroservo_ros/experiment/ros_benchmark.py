@@ -512,9 +512,12 @@ def _cases(args: argparse.Namespace) -> list[tuple[str, str, bool]]:
             raise RuntimeError(f'{option}: unknown {", ".join(bad)} (allowed: '
                                f'{", ".join(allowed)})')
         return values
-    if not 0 <= args.realtime_priority <= 99:
-        raise RuntimeError(f'--realtime-priority {args.realtime_priority}: allowed 0 (the '
-                           'default scheduler) to 99')
+    from hydroservo_ros.scheduling import check_realtime_priority
+    try:
+        check_realtime_priority(args.realtime_priority,
+                                f'--realtime-priority {args.realtime_priority}')
+    except ValueError as exc:
+        raise RuntimeError(str(exc)) from None
     clocks = listed(args.clocks, '--clocks', ('realtime', 'lockstep'))
     layouts = listed(args.process, '--process', ('separate', 'composed'))
     executors = listed(args.executors, '--executors', ('events', 'single'))
