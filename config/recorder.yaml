@@ -20,3 +20,12 @@ recorder:
     topics: ''
     # period of the /diagnostics status; allowed [0.1, 60] s
     diagnostics_period: 1.0
+    # await_publishers (default ''): recorded topics, not the positions, on which a publisher
+    # must be matched before the recorder subscribes to the positions. sim.launch.py sets the
+    # controlled axes' valve commands and references for clock:=lockstep, and plant_sim's
+    # sample 0 waits for the recorder's position subscription (lockstep_wait_for: recorder),
+    # so the bag holds the run from sample 0; '': subscribe to every topic at once. Not set
+    # here, so that `-p await_publishers:=...` works with this file.
+    # longest wait for those publishers; then the positions anyway, with a warning;
+    # allowed [0.1, 3600] s
+    await_timeout: 30.0

@@ -36,6 +36,7 @@ from dataclasses import dataclass
 import os
 from typing import Any, Union
 
+from hydroservo_ros import topics
 from hydroservo_ros.model.measurement import AXES
 
 CONTROLLERS = ('linear', 'smc')
@@ -109,15 +110,18 @@ def clock_parameters(clock: str, clock_mode: bool = True) -> dict[str, Any]:
 
 
 def plant_spec(directory: str | os.PathLike, clock: str = 'realtime',
-               axis: str = 'compression') -> NodeSpec:
+               axis: str = 'compression', wait_for: str = '') -> NodeSpec:
     """Return plant_sim: bench.yaml, then plant_sim.yaml (and the lockstep dict).
 
     With ``clock='lockstep'`` it waits for the commands of ``axis`` (or both), the axes the
-    controllers drive.
+    controllers drive, and sample 0 for the nodes named in ``wait_for``
+    (``lockstep_wait_for``, e.g. ``recorder``; ignored in real time).
     """
     extra = clock_parameters(clock)
     if extra:
         extra['lockstep_axes'] = check('axis', axis, AXIS_CHOICES)
+        if wait_for:
+            extra['lockstep_wait_for'] = wait_for
     return NodeSpec('plant_sim', 'plant_sim',
                     (os.path.join(directory, 'bench.yaml'),
                      os.path.join(directory, 'plant_sim.yaml')) + ((extra,) if extra else ()))
@@ -166,6 +170,18 @@ def controller_specs(directory: str | os.PathLike, controller: str = 'smc',
     return specs
 
 
+def recorder_awaits(axis: str = 'compression') -> str:
+    """Return the recorder's ``await_publishers`` for a lockstep run of ``axis`` (or both).
+
+    The valve commands and references of the controlled axes: with plant_sim's
+    ``lockstep_wait_for: recorder``, sample 0 then waits until the recorder has matched the
+    controllers' and references' publishers as well as the plant's, and the bag holds the
+    whole run (discovery between separate processes once took 1.3 s longer for one pair).
+    """
+    axes = AXES if check('axis', axis, AXIS_CHOICES) == 'both' else (axis,)
+    return ','.join(t for one in axes for t in (topics.valve_cmd(one), topics.reference(one)))
+
+
 def with_realtime_priority(specs: list[NodeSpec], priority: int) -> list[NodeSpec]:
     """Return ``specs`` with ``realtime_priority`` (SCHED_FIFO, 1-99) set last; 0: as they are.
 
@@ -182,10 +198,11 @@ def with_realtime_priority(specs: list[NodeSpec], priority: int) -> list[NodeSpe
 
 def sim_specs(directory: str | os.PathLike, controller: str = 'smc', variant: str = 'sigmoid',
               axis: str = 'compression', profile: str = 'sine', clock: str = 'realtime',
-              controller_params: str | os.PathLike = '') -> list[NodeSpec]:
+              controller_params: str | os.PathLike = '', wait_for: str = '') -> list[NodeSpec]:
     """Return the simulated bench without recorder: plant_sim, then reference(s), controller(s).
 
-    The arguments are those of :func:`controller_specs`.
+    The arguments are those of :func:`controller_specs`, and ``wait_for``, plant_sim's
+    (:func:`plant_spec`).
     """
-    return [plant_spec(directory, clock, axis)] + controller_specs(
+    return [plant_spec(directory, clock, axis, wait_for)] + controller_specs(
         directory, controller, variant, axis, profile, clock, controller_params)

@@ -32,7 +32,10 @@ Arguments (``ros2 launch hydroservo_ros sim.launch.py --show-args``):
 * ``clock``: realtime | lockstep: plant_sim publishes /clock and advances one sample only
   when the controller(s) answered it, every node runs with use_sim_time and
   ``clock_mode: lockstep``; the recorded bag then equals the in-process ``experiment`` run of
-  the same files (docs/ros.md, "Lockstep over ROS");
+  the same files (docs/ros.md, "Lockstep over ROS"). With ``record:=true recorder:=node``
+  sample 0 waits until the recorder has matched the plant's, the references' and the
+  controllers' publishers (``lockstep_wait_for: recorder``, the recorder's
+  ``await_publishers``), so the bag starts at sample 0;
 * ``config_dir``: directory of the parameter files (default: the installed
   share/hydroservo_ros/config); ``controller_params``: another controller parameter file;
 * ``process``: composed (default): plant_sim, the reference(s) and the controller(s) in one
@@ -138,6 +141,12 @@ def clock_parameters(context, clock_mode: bool = True) -> dict:
     return graph.clock_parameters(choice(context, 'clock', CLOCKS), clock_mode)
 
 
+def records_lockstep(context) -> bool:
+    """Whether the recorder node records a lockstep run (then sample 0 waits for it)."""
+    return (flag(context, 'record') and choice(context, 'recorder', ('node', 'ros2bag')) == 'node'
+            and bool(clock_parameters(context)))
+
+
 def recording_actions(context, directory: str) -> list:
     """Return the recorder (node or ``ros2 bag record``) if ``record:=true``, else nothing."""
     if not flag(context, 'record'):
@@ -147,6 +156,9 @@ def recording_actions(context, directory: str) -> list:
     if how == 'node':
         overrides = {'output': bag} if bag else {}
         overrides.update(clock_parameters(context, clock_mode=False))
+        if records_lockstep(context):
+            overrides['await_publishers'] = graph.recorder_awaits(
+                choice(context, 'axis', graph.AXIS_CHOICES))
         return [Node(package=PACKAGE, executable='recorder', name='recorder', output='screen',
                      parameters=[graph.node_parameters(os.path.join(directory, 'recorder.yaml'),
                                                        'recorder', overrides)])]
@@ -189,9 +201,12 @@ def graph_actions(context, directory: str) -> list:
     """
     choices = graph_choices(context)
     extra = controller_params(context)
+    wait_for = 'recorder' if records_lockstep(context) else ''
     if choice(context, 'process', graph.PROCESSES) == 'composed':
         arguments = [f'--{name.replace("_", "-")}={value}' for name, value in choices.items()]
         arguments.append(f'--config-dir={directory}')
+        if wait_for:
+            arguments.append(f'--lockstep-wait-for={wait_for}')
         arguments.append(f'--realtime-priority={realtime_priority(context)}')
         if extra:
             arguments.append(f'--controller-params={extra}')
@@ -200,7 +215,7 @@ def graph_actions(context, directory: str) -> list:
         return [Node(package=PACKAGE, executable='sim_graph', output='screen',
                      arguments=arguments)]
     return spec_nodes(graph.with_realtime_priority(
-        graph.sim_specs(directory, controller_params=extra, **choices),
+        graph.sim_specs(directory, controller_params=extra, wait_for=wait_for, **choices),
         realtime_priority(context)))
 
 

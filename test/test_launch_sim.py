@@ -248,8 +248,7 @@ def test_sim_launch_clock_lockstep_equals_the_in_process_run(ros_package, ros2_c
         rec = record.axes[axis]
         k = np.rint(np.asarray(rec.t) / period).astype(int)
         assert k[-1] * period >= LOCKSTEP_SIMULATED - 0.1, f'{axis}: {k[-1] * period:.2f} s'
-        # From the first recorded sample on (the recorder may start after the plant), in
-        # order; its best-effort readers may lose a sample when it lags.
+        # In order; the recorder's best-effort readers may lose a sample when it lags.
         assert (np.diff(k) > 0).all() and k.size >= 0.9 * (k[-1] - k[0] + 1), (k.size, k[:3])
         law = make_controller('linear', bench, axis, CONFIG / 'linear_controller.yaml',
                               period)
@@ -263,8 +262,15 @@ def test_sim_launch_clock_lockstep_equals_the_in_process_run(ros_package, ros2_c
         j = np.rint(stamps / (period * 1e9)).astype(int)
         mine = (j >= k[0]) & (j <= k[-1] - 50)
         du = np.abs(u[mine] - offline.command[j[mine]])
-        assert mine.sum() > 1000 and dx.max() < 1e-9 and du.max() < 1e-9, \
-            (axis, dx.max(), du.max())
+        assert dx.max() < 1e-9 and du.max() < 1e-9, (axis, dx.max(), du.max())
+        # The bag starts at sample 0: sample 0 waited for the recorder, and the recorder for
+        # the controllers' and references' publishers (once in CI, before that wait, the
+        # recorder matched one controller 1.6 s of simulated time late). A few samples'
+        # slack: each side of a DDS match comes in its own discovery message.
+        assert k[0] <= 5 and j.min() <= 5, (axis, k[0], j.min())
+        assert mine.sum() >= 0.9 * (k[-1] - 50 - k[0]), (axis, mine.sum(), k[0], k[-1])
+    assert '[recorder]: publishers matched on ' in output, output[-4000:]
+    assert 'lockstep: recorder subscribed: sample 0' in output, output[-4000:]
 
 
 def test_sim_launch_composed_lockstep_equals_the_in_process_run(ros_package, ros2_cli,
@@ -292,6 +298,11 @@ def test_sim_launch_composed_lockstep_equals_the_in_process_run(ros_package, ros
     figures = lockstep_figures(bag, CONFIG, 'smc', 'compression', 1e-3, '')
     # From the first recorded sample to the last the nodes answered (the last 50: stopped).
     assert figures['samples_recorded'] > 1000, figures
+    assert figures['first_sample_recorded'] <= 5, figures
+    assert figures['first_command_recorded'] <= 5, figures
+    assert '[recorder]: publishers matched on /compression/valve_cmd, ' in output, \
+        output[-4000:]
+    assert 'lockstep: recorder subscribed: sample 0' in output, output[-4000:]
     assert figures['max_abs_dx_m'] < 1e-9 and figures['max_abs_du'] < 1e-9, figures
 
 

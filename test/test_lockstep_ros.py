@@ -21,7 +21,8 @@ recorder, a process of its own. One graph runs the sliding-mode controller (sigm
 the other the linear controller, on both axes; plant_sim ends each run at ``DURATION`` s of
 simulated time (``lockstep_end_time``), then SIGINT stops the processes.
 
-plant_sim holds sample 0 until the recorder subscribes (``lockstep_wait_for``). The bag's
+plant_sim holds sample 0 until the recorder subscribes (``lockstep_wait_for``), which it does
+once the controllers' and references' publishers matched (``await_publishers``). The bag's
 measured positions and valve commands, at each recorded sample stamp (the recorder's
 best-effort readers may lose a few under load), are compared with
 :func:`hydroservo_ros.experiment.runner.run_axis` on the same bench, controller file and
@@ -46,6 +47,7 @@ from hydroservo_ros.experiment.bag import read_bag
 from hydroservo_ros.experiment.profiles import ProfileParams
 from hydroservo_ros.experiment.ros_benchmark import recorded_commands
 from hydroservo_ros.experiment.runner import run_axis
+from hydroservo_ros.graph import recorder_awaits
 from hydroservo_ros.model.parameters import load_bench
 from hydroservo_ros.params import from_mapping, read_ros_params
 from node_checks import CONFIG, ros_args
@@ -103,8 +105,11 @@ def _run(ros, tmp, end, controller, started):
         started.append(procs[name])
         return procs[name]
 
+    # The positions once the controllers' and references' publishers matched (as
+    # sim.launch.py does): the bag's commands start at sample 0 too.
     recorder = start('recorder', 'recorder',
-                     *ros_args(CONFIG / 'recorder.yaml', output=str(bag), use_sim_time=True))
+                     *ros_args(CONFIG / 'recorder.yaml', output=str(bag), use_sim_time=True,
+                               await_publishers=recorder_awaits('both')))
     assert ros.spin_until(lambda: 'recording' in recorder.output(), 60.0), _logs(procs, 2000)
     wall = time.monotonic()
     graph = start('sim_graph', sys.executable, '-m', 'hydroservo_ros.nodes.sim_graph',
@@ -155,6 +160,7 @@ def test_the_bag_equals_the_in_process_lockstep_run(lockstep_runs, controller, a
     stamps, u_bag = recorded_commands(bag, axis)
     j = np.rint(stamps / (PERIOD * NS)).astype(int)
     keep = j < offline.t.size - 1      # not the last: the final neutral carries its stamp
+    assert j.min() <= 5, j[:3]         # from sample 0 (a few: each side of a match in turn)
     # (a reliable keep-last-10 reader that lags loses the oldest: 8957 of 10001 in a CI run)
     assert keep.sum() >= 0.5 * offline.t.size, (keep.sum(), offline.t.size)
     u_off = offline.command[j[keep]]

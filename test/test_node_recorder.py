@@ -249,3 +249,65 @@ def test_a_topic_with_publishers_but_no_message_is_reported(ros, tmp_path):
     assert status['level'] == 1 and 'QoS mismatch or no DDS match' in status['message']
     assert node.counts()[topic] == 0 and topic in node.unmatched()
     assert topics.valve_cmd('traction') not in node.unmatched()   # no publisher: not listed
+
+
+def _subscribers(ros, topic):
+    return {info.node_name for info in ros.probe.get_subscriptions_info_by_topic(topic)}
+
+
+def test_await_publishers_holds_the_position_subscription_until_they_match(ros, tmp_path):
+    """The positions wait for a matched valve-command publisher; then every topic is recorded."""
+    from sensor_msgs.msg import JointState
+    position, command = topics.position(AXIS), topics.valve_cmd(AXIS)
+    node = _node(ros, tmp_path, await_publishers=f'{command}, {topics.reference(AXIS)}')
+    assert ros.spin_until(lambda: 'recorder' in _subscribers(ros, topics.pressure_rod(AXIS)),
+                          timeout=10.0)
+    ros.spin_for(0.5)
+    assert 'recorder' not in _subscribers(ros, position)
+    assert sorted(node.awaiting()) == sorted([command, topics.reference(AXIS)])
+    ros.publisher(command, JointState)
+    assert ros.spin_until(lambda: node.awaiting() == [topics.reference(AXIS)], timeout=10.0)
+    assert 'recorder' not in _subscribers(ros, position)
+    ros.publisher(topics.reference(AXIS), JointState)
+    assert ros.spin_until(lambda: 'recorder' in _subscribers(ros, position), timeout=10.0)
+    assert node.awaiting() == []
+    assert ros.wait_for_log('publishers matched on', name='recorder')
+    _feed(ros, count=20)
+    _wait_recorded(ros, node, position, 20)
+    _wait_recorded(ros, node, command, 20)
+    node.close()
+    np.testing.assert_allclose(read_bag(tmp_path / 'bag').axes[AXIS].t,
+                               1.0 + 0.01 * np.arange(20), atol=1e-9)
+
+
+def test_await_timeout_subscribes_the_positions_anyway_and_warns(ros, tmp_path):
+    command = topics.valve_cmd('traction')
+    node = _node(ros, tmp_path, await_publishers=command, await_timeout=0.5)
+    assert ros.spin_until(lambda: 'recorder' in _subscribers(ros, topics.position(AXIS)),
+                          timeout=10.0)
+    warnings = ros.wait_for_log('no publisher matched on', name='recorder', severity='WARN')
+    assert warnings and command in warnings[-1] and 'await_timeout' in warnings[-1], warnings
+    assert node.awaiting() == []
+    node.close()
+
+
+@pytest.mark.parametrize('value, wrong', [
+    (topics.position(AXIS), topics.position(AXIS)),             # the deferred topics themselves
+    ('/compression/valve_command', '/compression/valve_command'),  # not in the table
+])
+def test_bad_await_publishers_are_refused(processes, tmp_path, value, wrong):
+    path = _yaml(tmp_path, await_publishers=value)
+    proc = processes(['recorder', *ros_args(path, output=str(tmp_path / 'bag'))])
+    assert proc.proc.wait(timeout=60) == 1
+    out = proc.output()
+    assert 'FATAL' in out and 'parameter await_publishers' in out and wrong in out, out
+    assert 'allowed: the recorded topics but the positions' in out, out
+    assert not (tmp_path / 'bag').exists()
+
+
+def test_await_publishers_outside_the_recorded_topics_is_refused(processes, tmp_path):
+    path = _yaml(tmp_path, topics=topics.position(AXIS), await_publishers=topics.valve_cmd(AXIS))
+    proc = processes(['recorder', *ros_args(path, output=str(tmp_path / 'bag'))])
+    assert proc.proc.wait(timeout=60) == 1
+    out = proc.output()
+    assert 'parameter await_publishers' in out and topics.valve_cmd(AXIS) in out, out

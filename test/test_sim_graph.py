@@ -242,3 +242,27 @@ def test_lockstep_composed_graph_equals_the_in_process_run(ros, processes, tmp_p
     answered = i < j.max()            # the last sample's answer is the final neutral
     assert answered.sum() >= 100 and np.count_nonzero(u[answered])
     assert np.max(np.abs(u[answered] - offline.command[i[answered]])) < 1e-9
+
+
+def test_lockstep_wait_for_reaches_plant_sim_alone_and_only_in_lockstep():
+    """``--lockstep-wait-for recorder``: plant_sim's lockstep_wait_for; real time: not set."""
+    from hydroservo_ros.nodes.sim_graph import parser, specs
+
+    def extras(*argv):
+        return {s.name: {k: v for p in s.parameters if isinstance(p, dict) for k, v in p.items()
+                         if k == 'lockstep_wait_for'}
+                for s in specs(parser().parse_args(list(argv)))}
+    waits = extras('--axis', 'both', '--clock', 'lockstep', '--lockstep-wait-for', 'recorder')
+    assert waits.pop('plant_sim') == {'lockstep_wait_for': 'recorder'}
+    assert waits and not any(waits.values()), waits
+    assert not any(extras('--clock', 'realtime', '--lockstep-wait-for', 'recorder').values())
+    assert not any(extras('--clock', 'lockstep').values())
+
+
+def test_recorder_awaits_the_commands_and_references_of_the_controlled_axes():
+    assert graph.recorder_awaits('compression') == '/compression/valve_cmd,/compression/reference'
+    assert graph.recorder_awaits('both').split(',') == [
+        '/compression/valve_cmd', '/compression/reference', '/traction/valve_cmd',
+        '/traction/reference']
+    with pytest.raises(ValueError, match='axis'):
+        graph.recorder_awaits('left')

@@ -82,7 +82,7 @@ import tempfile
 import time
 from typing import Any
 
-from hydroservo_ros import topics
+from hydroservo_ros import graph, topics
 import numpy as np
 
 #: Node process name -> module of its console script.
@@ -250,7 +250,9 @@ def run_graph(config: Path, controller: str, executor: str, duration: float,
             args += ['-p', f'realtime_priority:={priority}']
         if lockstep:
             args += ['-p', 'use_sim_time:=true']
-            if name != 'recorder':
+            if name == 'recorder':
+                args += ['-p', f'await_publishers:={graph.recorder_awaits("compression")}']
+            else:
                 args += ['-p', 'clock_mode:=lockstep']
             if name == 'plant_sim':
                 args += ['-p', 'lockstep_axes:=compression', '-p',
@@ -500,6 +502,9 @@ def lockstep_figures(bag: Path, config: Path, controller: str, axis: str, period
             'real_time_factor': float(end.group(1)) / float(end.group(2)) if end else None,
             'samples_recorded': int(rows.sum()), 'samples_simulated': last + 1,
             'commands_recorded': int(answered.sum()),
+            # 0 when the bag starts at sample 0 (the recorder's await_publishers)
+            'first_sample_recorded': int(k.min()),
+            'first_command_recorded': int(j.min()) if j.size else None,
             'max_abs_dx_m': float(dx.max()), 'max_abs_du': float(du.max())}
 
 

@@ -189,6 +189,16 @@ class RecorderParams:
                         'table; empty: every topic of the table for both axes')
     diagnostics_period: float = param(1.0, 's', 'diagnostic_msgs convention (1 Hz)',
                                       'period of the /diagnostics status', low=0.1, high=60.0)
+    await_publishers: str = param(
+        '', '-', 'lab setup',
+        'recorded topics (commas or spaces; not the positions) on which a publisher must be '
+        "matched before the recorder subscribes to the positions; with plant_sim's "
+        "lockstep_wait_for: recorder the bag then holds every topic from sample 0; '': "
+        'subscribe to everything at once')
+    await_timeout: float = param(30.0, 's', 'lab setup',
+                                 'longest wait for await_publishers; then the recorder '
+                                 'subscribes to the positions anyway and warns',
+                                 low=0.1, high=3600.0)
 
 
 #: Read-only parameters every node has (:class:`SpinOptions`).
@@ -200,4 +210,4 @@ PLANT_SIM_READ_ONLY = ('fluid.', 'supply.', 'compression.', 'traction.', 'pump_s
                        'simulation.', 'clock_mode', 'lockstep_axes', 'lockstep_end_time',
                        'lockstep_wait_for')
 REFERENCE_READ_ONLY = ('axis', 'bench_file', 'clock_mode')
-RECORDER_READ_ONLY = ('output', 'storage', 'topics')
+RECORDER_READ_ONLY = ('output', 'storage', 'topics', 'await_publishers', 'await_timeout')

@@ -61,6 +61,14 @@ a DDS match that never happened: once in CI the recorder got no /compression/ref
 while the controller did) is named on /diagnostics (WARN, ``silent_with_publishers``), and
 the final log lines name every topic with no message recorded.
 
+A bag from sample 0 (lockstep): with ``await_publishers`` (topics, not the positions) the
+recorder subscribes to the positions only once each of those topics has a matched publisher
+(``Subscription.get_publisher_count``, polled on the steady clock), or after
+``await_timeout`` with a warning. plant_sim's ``lockstep_wait_for: recorder`` holds sample 0
+until it sees the recorder's position subscription, so the controllers' and references'
+first messages reach the bag as well (sim.launch.py sets both for ``clock:=lockstep``;
+/diagnostics lists the topics still awaited, ``awaiting_publishers``).
+
 Stopping: SIGINT or SIGTERM (``ros2 launch`` sends SIGINT) closes the bag cleanly.
 """
 
@@ -79,6 +87,7 @@ from hydroservo_ros.nodes.common import (BenchNode, ConfigPublisher, Diagnostics
                                          now_ns, ParameterGroups, qos_for, RECORDER, run)
 from hydroservo_ros.nodes.options import RECORDER_READ_ONLY, RecorderParams
 from hydroservo_ros.params import ParameterError
+from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import QoSSubscriptionEventType
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -89,6 +98,8 @@ NODE_NAME = RECORDER
 CUSTOM_DATA_KEY = 'hydroservo_config'
 #: History depth of the recorder's subscriptions of the 1 kHz topics: 1 s of samples.
 RECORDER_DEPTH = 1000
+#: How often the recorder looks for the ``await_publishers`` matches [s] (steady clock).
+AWAIT_POLL_PERIOD = 0.01
 
 
 def topic_list(text: str) -> list[str]:
@@ -105,6 +116,27 @@ def topic_list(text: str) -> list[str]:
     if unknown:
         raise ParameterError(f'parameter topics = {text!r}: not in the topic table: '
                              f'{", ".join(unknown)}; allowed: {", ".join(table)}')
+    return list(dict.fromkeys(names))
+
+
+def position_topics() -> set[str]:
+    """Return the position topics of both axes (the ones ``await_publishers`` defers)."""
+    return {topics.position(axis) for axis in AXES}
+
+
+def awaited_topics(text: str, recorded: list[str]) -> list[str]:
+    """Return the topics of ``await_publishers``: recorded ones, not positions.
+
+    Raises:
+        ParameterError: for a topic that is not recorded, or a position.
+    """
+    names = [t for t in re.split(r'[\s,]+', text.strip()) if t]
+    allowed = [t for t in recorded if t not in position_topics()]
+    wrong = [t for t in names if t not in allowed]
+    if wrong:
+        raise ParameterError(f'parameter await_publishers = {text!r}: {", ".join(wrong)} '
+                             'not allowed; allowed: the recorded topics but the positions: '
+                             f'{", ".join(allowed)}')
     return list(dict.fromkeys(names))
 
 
@@ -148,6 +180,7 @@ class RecorderNode(BenchNode):
         params: RecorderParams = self.param_groups.objects[0]
         self._params = params
         self.topics = topic_list(params.topics)
+        self._awaited = awaited_topics(params.await_publishers, self.topics)
         output = params.output or time.strftime('hydroservo_%Y%m%d_%H%M%S')
         self.path = Path(output).expanduser().resolve()
         if self.path.exists():
@@ -158,8 +191,7 @@ class RecorderNode(BenchNode):
         self._writer = Writer(self.path, version=9, storage_plugin=plugin)
         self._writer.open()
         self._closed = False
-        table = topics.all_topics(AXES)
-        types = messages.MessageTypes.from_ros()
+        self._table = topics.all_topics(AXES)
         self._connections: dict[str, Any] = {}
         # One [count] list per topic: the callback's only bookkeeping is one increment.
         self._counts = {topic: [0] for topic in self.topics}
@@ -170,21 +202,25 @@ class RecorderNode(BenchNode):
         self._configs: dict[str, str] = {}
         use_sim_time = self.get_parameter('use_sim_time').value
         self._receive_ns = (lambda: now_ns(self)) if use_sim_time else time.time_ns
+        self._types = messages.MessageTypes.from_ros()
+        self._recorded_subscriptions: dict[str, Any] = {}
         for topic in self.topics:
-            msgtype = table[topic]
             self._connections[topic] = self._writer.add_connection(
-                topic, msgtype, typestore=self._typestore,
+                topic, self._table[topic], typestore=self._typestore,
                 offered_qos_profiles=[bag_qos(topic)])
-            subscription = self.create_subscription(
-                types.get(msgtype), topic, self._callback(topic), subscription_qos(topic),
-                raw=True)
-            # The message_lost status is polled (lost()), not given to the executor as an
-            # event callback: rclpy's EventsExecutor runs such a Waitable through asyncio at
-            # every event, and a recorder that stopped answering SIGINT under load (twice in
-            # CI) had 15 of them. The handle is the one rclpy's EventHandler wraps.
-            with subscription.handle:
-                self._lost_events[topic] = _rclpy.EventHandle(
-                    subscription.handle, QoSSubscriptionEventType.RCL_SUBSCRIPTION_MESSAGE_LOST)
+        # The positions last: plant_sim's lockstep_wait_for sees this node's subscription of
+        # them, so sample 0 is published once the awaited publishers are matched here too.
+        self._deferred = ([t for t in self.topics if t in position_topics()]
+                          if self._awaited else [])
+        for topic in self.topics:
+            if topic not in self._deferred:
+                self._subscribe(topic)
+        self._await_timer = None
+        self._await_started = time.monotonic()
+        if self._deferred:
+            self._await_timer = self.create_timer(
+                AWAIT_POLL_PERIOD, self._check_awaited,
+                clock=Clock(clock_type=ClockType.STEADY_TIME))
         if topics.CONFIG not in self._connections:
             self._connections[topics.CONFIG] = None   # merged config only, see on_shutdown
         self._started_ns = now_ns(self)
@@ -193,8 +229,50 @@ class RecorderNode(BenchNode):
         self._config.publish(self.param_groups.flat(), bag=str(self.path))
         self._diag_timer = self.create_timer(params.diagnostics_period,
                                              self._publish_diagnostics)
-        self.get_logger().info(f'recording {len(self.topics)} topics to {self.path} '
-                               f'({params.storage})')
+        self.get_logger().info(
+            f'recording {len(self.topics)} topics to {self.path} ({params.storage})'
+            + (f'; the positions once a publisher is matched on {", ".join(self._awaited)}'
+               if self._deferred else ''))
+
+    def _subscribe(self, topic: str) -> None:
+        subscription = self.create_subscription(
+            self._types.get(self._table[topic]), topic, self._callback(topic),
+            subscription_qos(topic), raw=True)
+        self._recorded_subscriptions[topic] = subscription
+        # The message_lost status is polled (lost()), not given to the executor as an
+        # event callback: rclpy's EventsExecutor runs such a Waitable through asyncio at
+        # every event, and a recorder that stopped answering SIGINT under load (twice in
+        # CI) had 15 of them. The handle is the one rclpy's EventHandler wraps.
+        with subscription.handle:
+            self._lost_events[topic] = _rclpy.EventHandle(
+                subscription.handle, QoSSubscriptionEventType.RCL_SUBSCRIPTION_MESSAGE_LOST)
+
+    def awaiting(self) -> list[str]:
+        """Return the awaited topics with no matched publisher while the positions wait."""
+        if not self._deferred:
+            return []
+        subscriptions = self._recorded_subscriptions
+        return [t for t in self._awaited if subscriptions[t].get_publisher_count() < 1]
+
+    def _check_awaited(self) -> None:
+        missing = self.awaiting()
+        waited = time.monotonic() - self._await_started
+        if missing and waited < self._params.await_timeout:
+            return
+        self.destroy_timer(self._await_timer)
+        self._await_timer = None
+        if missing:
+            self.get_logger().warn(
+                f'no publisher matched on {", ".join(missing)} after {waited:.1f} s '
+                f'(await_timeout): subscribing to the positions anyway; the bag may lack '
+                'the first messages of those topics')
+        else:
+            self.get_logger().info(
+                f'publishers matched on {", ".join(self._awaited)} after {waited:.2f} s: '
+                f'subscribing to {", ".join(self._deferred)}')
+        deferred, self._deferred = self._deferred, []
+        for topic in deferred:
+            self._subscribe(topic)
 
     def _on_change(self, old: list[Any], new: list[Any]) -> None:
         params: RecorderParams = new[0]
@@ -320,6 +398,7 @@ class RecorderNode(BenchNode):
             values={'bag': str(self.path), 'messages': str(sum(counts.values())),
                     'silent_topics': ' '.join(silent),
                     'silent_with_publishers': ' '.join(unmatched),
+                    'awaiting_publishers': ' '.join(self.awaiting()),
                     'lost_in_transport': str(sum(lost.values())),
                     'lost_in_transport_window': ' '.join(f'{t}={n}'
                                                          for t, n in lost_now.items())})])

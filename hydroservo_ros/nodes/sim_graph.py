@@ -95,6 +95,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument('--realtime-priority', type=int, default=0, metavar='N',
                    help="SCHED_FIFO priority of the process, 1-99, set as every node's "
                         'realtime_priority parameter; 0: the default scheduler (default)')
+    p.add_argument('--lockstep-wait-for', default='', metavar='NODES',
+                   help="lockstep: plant_sim's lockstep_wait_for, the nodes (e.g. recorder) "
+                        'that must subscribe to the positions before sample 0 (default: none)')
     p.add_argument('--executor', choices=EXECUTORS, default=None,
                    help="the process's executor, set as every node's executor parameter "
                         "(default: the nodes' parameter files, events if they say nothing)")
@@ -112,7 +115,8 @@ def specs(options: argparse.Namespace) -> list[graph.NodeSpec]:
     directory = options.config_dir or default_config_dir()
     out = graph.sim_specs(directory, controller=options.controller, variant=options.variant,
                           axis=options.axis, profile=options.profile, clock=options.clock,
-                          controller_params=options.controller_params or '')
+                          controller_params=options.controller_params or '',
+                          wait_for=options.lockstep_wait_for)
     if options.executor is not None:
         out = [graph.NodeSpec(s.executable, s.name,
                               s.parameters + ({'executor': options.executor},)) for s in out]
