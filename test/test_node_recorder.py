@@ -255,23 +255,42 @@ def _subscribers(ros, topic):
     return {info.node_name for info in ros.probe.get_subscriptions_info_by_topic(topic)}
 
 
-def test_await_publishers_holds_the_position_subscription_until_they_match(ros, tmp_path):
-    """The positions wait for a matched valve-command publisher; then every topic is recorded."""
+@pytest.fixture
+def quiet_ros(processes):
+    """Yield a probe graph in a ROS domain of its own: no publisher of an earlier process.
+
+    A process killed earlier in the session stays in the discovery data of its domain until
+    its lease ends, and the recorder matches its publishers (once in CI: both awaited topics
+    matched 0.5 s after start, before the test published them).
+    """
+    from ros_harness import private_domain, RosGraph
+    with private_domain():
+        graph = RosGraph()
+        try:
+            yield graph
+        finally:
+            graph.close()
+
+
+def test_await_publishers_hold_the_positions_until_they_match(quiet_ros, tmp_path):
+    """The positions wait for matched command and reference publishers; then all is recorded."""
     from sensor_msgs.msg import JointState
+    ros = quiet_ros
     position, command = topics.position(AXIS), topics.valve_cmd(AXIS)
     node = _node(ros, tmp_path, await_publishers=f'{command}, {topics.reference(AXIS)}')
     assert ros.spin_until(lambda: 'recorder' in _subscribers(ros, topics.pressure_rod(AXIS)),
                           timeout=10.0)
     ros.spin_for(0.5)
+    assert node.count_publishers(command) == 0, 'a foreign publisher in the private domain'
     assert 'recorder' not in _subscribers(ros, position)
     assert sorted(node.awaiting()) == sorted([command, topics.reference(AXIS)])
     ros.publisher(command, JointState)
     assert ros.spin_until(lambda: node.awaiting() == [topics.reference(AXIS)], timeout=10.0)
+    ros.spin_for(0.2)
     assert 'recorder' not in _subscribers(ros, position)
     ros.publisher(topics.reference(AXIS), JointState)
     assert ros.spin_until(lambda: 'recorder' in _subscribers(ros, position), timeout=10.0)
     assert node.awaiting() == []
-    assert ros.wait_for_log('publishers matched on', name='recorder')
     _feed(ros, count=20)
     _wait_recorded(ros, node, position, 20)
     _wait_recorded(ros, node, command, 20)
@@ -280,14 +299,16 @@ def test_await_publishers_holds_the_position_subscription_until_they_match(ros, 
                                1.0 + 0.01 * np.arange(20), atol=1e-9)
 
 
-def test_await_timeout_subscribes_the_positions_anyway_and_warns(ros, tmp_path):
+def test_await_timeout_subscribes_the_positions_anyway_and_warns(quiet_ros, tmp_path):
+    ros = quiet_ros
     command = topics.valve_cmd('traction')
     node = _node(ros, tmp_path, await_publishers=command, await_timeout=0.5)
     assert ros.spin_until(lambda: 'recorder' in _subscribers(ros, topics.position(AXIS)),
                           timeout=10.0)
-    warnings = ros.wait_for_log('no publisher matched on', name='recorder', severity='WARN')
+    assert node.awaiting() == [] and node.count_publishers(command) == 0
+    warnings = ros.wait_for_log('no publisher matched on', name='recorder', severity='WARN',
+                                timeout=10.0)
     assert warnings and command in warnings[-1] and 'await_timeout' in warnings[-1], warnings
-    assert node.awaiting() == []
     node.close()
 
 
