@@ -14,7 +14,8 @@ NODES = ['plant_sim', 'reference', 'linear_controller', 'smc_controller', 'recor
 data_files = [
     ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
     ('share/' + package_name, ['package.xml']),
-    ('share/' + package_name + '/config', glob('config/*.yaml') + glob('config/*.dbc')),
+    ('share/' + package_name + '/config', glob('config/*.yaml') + glob('config/*.dbc')
+     + glob('config/*.xml')),
     ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
 ]
 # `ros2 run` and launch_ros look for executables in <prefix>/lib/<package>. colcon puts the

@@ -43,19 +43,18 @@ Per fault, from the issue:
 * no traceback in any log, exit code 0 for every process stopped at the end and for the
   bridges stopped by SIGTERM and SIGINT (which log their neutral shutdown).
 
-The tests hold the issue's bounds as they are, but one: a killed and restarted controller
-may take 2 s more (RESTART_ALLOWANCE). Its inputs come when Fast DDS' shared memory lets
-them (the publishers write for a while into the killed process's unlinked port: docs/can.md,
-eProsima/Fast-DDS #4737): control came back 2.2-2.7 s after its start-up line (the first
-position after 1.0 s, the reference 1.7 s later) in the runs of the stop that wrote this, and
-3.01 s once. With the bridge at the default scheduler the same restart took 0.16-0.95 s (3
-runs; with SCHED_FIFO 1.95-2.91 s in 3 runs, whether on every thread of the bridge or on its
-executor thread alone): the real-time bridge slows the new controller's matching, for a
-reason not found. Before
-the bridge and the rig emulator ran under SCHED_FIFO (config/can_bridge.yaml
-``realtime_priority: 50``), a loaded 2-core machine went past the latency and recovery bounds
-in 3 of 10 runs and the tests allowed 10 ms and 1 s more; beside two busy loops the bridge's
-neutral frames now come 40-47 ms after the fault (bound 54 ms). The steady command rate must
+The tests hold the issue's bounds as they are. The restart's holds because every node
+process starts with the package's Fast DDS profile (config/fastdds_profiles.xml,
+hydroservo_ros.dds_profile: participants announced every 0.25 s instead of 3 s). Without it
+the new controller's inputs came when Fast DDS' shared memory and its 3 s announcements let
+them: the publishers write for a while into the killed process's unlinked port
+(eProsima/Fast-DDS #4737, docs/can.md), and a lost answer to the newcomer waits for the next
+announcement. With Fast DDS' defaults control came back 0.9-3.01 s after the start-up line,
+or not within 15 s (1 of 3 runs of one session); with the profile 0.20-0.59 s in 15 of 15
+runs, over shared memory and over UDPv4 alike, two of them beside two busy loops
+(docs/can.md). With the bridge and the rig emulator under SCHED_FIFO
+(config/can_bridge.yaml ``realtime_priority: 50``) beside two busy loops, the bridge's
+neutral frames come 40-47 ms after the fault (bound 54 ms). The steady command rate must
 be within MIN_FLOW of the configured one. The report says which of the issue's bounds a run
 missed.
 
@@ -95,9 +94,6 @@ RESTART_RECOVERY = 2.0          # s after the restarted controller's start-up li
 BOUNDS = {'controller_stopped': WATCHDOG_BOUND, 'controller_killed': WATCHDOG_BOUND,
           'lifecycle': WATCHDOG_BOUND, 'rig_killed': SENSOR_BOUND,
           'bridge_sigterm': WATCHDOG_BOUND, 'bridge_sigint': WATCHDOG_BOUND}
-#: The tests hold these bounds (module docstring), but RESTART_ALLOWANCE; the report says
-#: for each fault whether the issue's own bound held (``strict_missed``).
-RESTART_ALLOWANCE = 2.0         # s, on control coming back after the controller's restart
 #: Smallest steady command frame rate, as a fraction of the configured one (the bridge under
 #: SCHED_FIFO: 499.96 Hz beside two busy loops).
 MIN_FLOW = 0.9
@@ -345,8 +341,7 @@ def test_no_command_until_the_fault_clears(suite, fault):
                                    'rig_killed', 'controller_killed'])
 def test_control_comes_back(suite, fault):
     m = suite['metrics'][fault]
-    bound = (RESTART_RECOVERY + RESTART_ALLOWANCE if fault == 'controller_killed'
-             else RECOVERY)
+    bound = RESTART_RECOVERY if fault == 'controller_killed' else RECOVERY
     assert m['recovery'] is not None and m['recovery'] <= bound, \
         f'{fault}: control back after {_fmt(m["recovery"])} s > {bound} s\n{suite["report"]}'
     if fault == 'controller_killed':     # the new controller receives positions
@@ -418,3 +413,18 @@ def test_the_bridge_and_the_rig_run_under_sched_fifo(suite):
             assert texts[proc['name']] in log, (proc['log'], log[:3000])
             seen[proc['name']] += 1
     assert seen == {'can_bridge': 2, 'rig': 2}, seen
+
+
+def test_every_node_process_ran_with_the_packages_fast_dds_profile(suite):
+    # hydroservo_ros.dds_profile: the restart bound rests on it (module docstring). The
+    # environment of the suite names no profile of its own, so each node process took it.
+    from hydroservo_ros.dds_profile import PROFILE_FILE
+    nodes = {'can_bridge', 'smc_controller', 'reference'}
+    seen = dict.fromkeys(nodes, 0)
+    for proc in suite['result']['processes']:
+        if proc['name'] in nodes:
+            log = Path(proc['log']).read_text(errors='replace')
+            assert 'Fast DDS profile ' in log and PROFILE_FILE in log, (proc['log'], log[:3000])
+            assert 'XMLPARSER' not in log, (proc['log'], log[:3000])
+            seen[proc['name']] += 1
+    assert seen['smc_controller'] == 2 and seen['can_bridge'] >= 1, seen

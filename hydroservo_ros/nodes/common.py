@@ -95,6 +95,7 @@ import threading
 from typing import Any, Callable, Iterable, Mapping, Sequence
 
 from hydroservo_ros import messages, topics
+from hydroservo_ros.dds_profile import apply_default_profile
 from hydroservo_ros.model.measurement import AXES
 from hydroservo_ros.nodes.options import SPIN_READ_ONLY, SpinOptions
 from hydroservo_ros.params import from_flat, iter_specs, ParameterError, ParamSpec
@@ -798,6 +799,9 @@ def run_nodes(factories: Sequence[NodeFactory], args: list[str] | None = None,
     valid (in the order of ``factories``), then the nodes are destroyed and the context is
     shut down.
 
+    Before ``rclpy.init`` the process takes the package's Fast DDS profile unless one was
+    chosen (:func:`hydroservo_ros.dds_profile.apply_default_profile`; logged).
+
     Args:
         factories: (name, factory) per node, built in this order after ``rclpy.init``; a
             factory returns a :class:`BenchNode` or a ``LifecycleNode`` (its final work is its
@@ -812,12 +816,17 @@ def run_nodes(factories: Sequence[NodeFactory], args: list[str] | None = None,
         Exit code: 0 after a normal stop, 1 if the parameters of a node were invalid (logged
         in one line by the name of that node; the nodes built before it are shut down).
     """
+    # Before rclpy.init: Fast DDS reads its profile when it creates the participant.
+    profile = apply_default_profile()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     stop = _StopFlag()
     stop.install()
     nodes: list[Node] = []
     code = 0
     name = factories[0][0] if factories else 'main'
+    if profile is not None:
+        get_logger(name).info(f'Fast DDS profile {profile} (hydroservo_ros.dds_profile: '
+                              'discovery announced every 0.25 s)')
     try:
         for name, factory in factories:
             nodes.append(factory())
