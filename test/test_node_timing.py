@@ -90,6 +90,72 @@ def test_irregular_samples_give_neutral_with_an_error_then_control_resumes(ros, 
     assert status['values']['timing_trips'] == '1', status
 
 
+#: The pause test: the controller's executor held this long, longer than its stale_timeout.
+PAUSE = 0.3
+PAUSED = dict(TIMING, stale_timeout=0.1)
+
+
+@pytest.mark.slow
+def test_a_paused_process_resumes_on_the_stale_path_not_the_timing_monitor(ros, tmp_path):
+    """A pause longer than stale_timeout is the watchdog's case, whichever callback runs first.
+
+    The node spins on rclpy's EventsExecutor (as the nodes do), in a thread of its own that
+    the test holds for PAUSE s, as SIGSTOP holds the process, while the other inputs and then
+    a position queue up. Resumed, the executor runs those callbacks before the watchdog's
+    timer. Before the fix the position's gap (PAUSE > timing_max_gap) tripped the timing
+    monitor, which held the valve for timing_recovery plus a window: in the fault suite
+    control came back 1.12 s instead of 0.11 s after a 0.5 s SIGSTOP, in 3 of 13 runs. Now:
+    neutral for a stale position, and control back after recovery_time.
+    """
+    import threading
+    from rclpy.experimental import EventsExecutor
+    node = ros.start(SmcControllerNode, params_file(tmp_path, YAML, NAME, **PAUSED), add=False)
+    executor = EventsExecutor(context=ros.context)
+    executor.add_node(node)
+    run, held, done = threading.Event(), threading.Event(), threading.Event()
+    run.set()
+
+    def spin():
+        while not done.is_set():
+            if run.is_set():
+                held.clear()
+                executor.spin_once(timeout_sec=0.005)
+            else:
+                held.set()
+                time.sleep(0.001)
+    thread = threading.Thread(target=spin)
+    thread.start()
+    try:
+        rig = ControllerRig(ros)
+        assert rig.run_until(lambda: rig.commands() and rig.commands()[-1] != 0.0,
+                             period=PERIOD), f'the controller never left neutral: {node._reason}'
+        rig.run(0.3, period=PERIOD)
+        for _ in range(5):
+            resumed = len(ros.logs(name=NAME, contains='control resumed'))
+            run.clear()
+            held.wait(5.0)
+            time.sleep(PAUSE)
+            rig.send_position = False
+            rig.sample()                   # the reference and the pressures queue first,
+            rig.send_position = True
+            rig.sample()                   # then a whole sample with its position
+            run.set()
+            started = time.monotonic()
+            assert rig.run_until(
+                lambda: len(ros.logs(name=NAME, contains='control resumed')) > resumed,
+                timeout=5.0, period=PERIOD), node._reason
+            # recovery_time (0.1 s) of fresh inputs, not timing_recovery plus a window
+            assert time.monotonic() - started < 0.6, time.monotonic() - started
+            rig.run(0.2, period=PERIOD)
+    finally:
+        done.set()
+        thread.join()
+        executor.shutdown()
+    assert node._timing.trips == 0, node._timing.reason
+    assert not ros.logs(name=NAME, contains='neutral command: timing')
+    assert ros.logs(name=NAME, severity='WARN', contains='no position for more than 0.1 s')
+
+
 def test_diagnostics_give_the_p99_delay_of_every_command_between_two_reports(ros, tmp_path):
     node = ros.start(SmcControllerNode, params_file(tmp_path, YAML, NAME, **TIMING))
     diagnostics = collect_diagnostics(ros)

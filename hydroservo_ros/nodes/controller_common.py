@@ -306,15 +306,26 @@ class ControllerNode(BenchNode):
     def _on_position(self, msg: Any) -> None:
         try:
             t = now_ns(self)
-            if self._meas_ns[POSITION] < 0:       # (a start-up with no positions shows here)
+            previous = self._meas_ns[POSITION]
+            if previous < 0:       # (a start-up with no positions shows here)
                 self.get_logger().info(f'first {topics.position(self.axis)} sample received')
             self._meas[POSITION] = joint_value(msg, self.axis)
             self._meas_ns[POSITION] = t
             if self._lockstep:
                 self._matched(POSITION, msg)
-            else:
-                stamp = msg.header.stamp
-                self._step(t, stamp.sec * NS_PER_S + stamp.nanosec)
+                return
+            stamp = msg.header.stamp
+            stamp_ns = stamp.sec * NS_PER_S + stamp.nanosec
+            if previous >= 0 and t - previous > self._stale_ns:
+                # The positions paused (this process stopped, or they stopped coming) for
+                # longer than stale_timeout, and this sample came before the watchdog saw it
+                # (the fault suite's SIGSTOP, 1 in 5 runs): the watchdog's case, not a timing
+                # fault. The timing monitor's sample gap tripped here and held the valve
+                # for timing_recovery plus a window (1.12 s) instead of recovery_time.
+                self._timing.reset()
+                self._neutral(t, self._no_position_reason(), messages.WARN, stamp_ns)
+                return
+            self._step(t, stamp_ns)
         except Exception as exc:
             self._fail(exc)
             raise
@@ -351,8 +362,10 @@ class ControllerNode(BenchNode):
         t = now_ns(self)
         if t - self._meas_ns[POSITION] > self._stale_ns:
             self._timing.reset()     # the samples stopped: the next one starts a new window
-            self._neutral(t, f'no {CHANNEL_NAMES[POSITION]} for more than '
-                             f'{self._options.stale_timeout:g} s', messages.WARN)
+            self._neutral(t, self._no_position_reason(), messages.WARN)
+
+    def _no_position_reason(self) -> str:
+        return f'no {CHANNEL_NAMES[POSITION]} for more than {self._options.stale_timeout:g} s'
 
     # -- the control step ----------------------------------------------------------------------
     def _bad_input(self, t: int) -> tuple[str, int] | None:
