@@ -6,12 +6,13 @@
   differs from Fast DDS' defaults; transports, QoS and everything else stay as ROS 2 sets
   them (FASTDDS_BUILTIN_TRANSPORTS still applies).
 
-  Why: a participant's reply to a newcomer is best effort. When it is lost (a restarted
-  process whose shared-memory port is still the killed one's, eProsima/Fast-DDS #4737), the
-  newcomer learns of the others only at their next periodic announcement, every 3 s by
+  Why: a process restarted after SIGKILL takes the killed one's shared-memory port, which
+  the others still write into as the killed one's for a while (eProsima/Fast-DDS #4737);
+  parts of discovery are sent again only with the periodic announcements, every 3 s by
   default: a controller killed and restarted next to can_bridge took its positions and
   reference 0.8 s to for ever after its start-up line. With announcements every 0.25 s it
-  commanded again 0.23-0.30 s after it, in 6 of 6 fault-suite runs (docs/can.md).
+  commanded again 0.20-0.59 s after it in 19 of 20 fault-suite runs, 1.61 s once
+  (docs/can.md).
 -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <participant profile_name="hydroservo_ros_participant" is_default_profile="true">

@@ -16,12 +16,13 @@
 
 config/fastdds_profiles.xml changes only the participant discovery timing: 10 initial
 announcements 50 ms apart, then one every 0.25 s instead of 3 s, and a lease of 10 s
-instead of 20 s. A participant answers a newcomer's announcement best effort; when that
-answer is lost (as it is for a controller restarted after SIGKILL, whose shared-memory port
-the others still hold as the killed one's: eProsima/Fast-DDS #4737), the newcomer waits for
-the next periodic announcement. With Fast DDS' 3 s the restarted controller of the fault
+instead of 20 s. A controller restarted after SIGKILL takes the killed one's shared-memory
+port, which the others still hold as the killed one's for a while (eProsima/Fast-DDS #4737);
+what reaches it meanwhile is lost, and parts of discovery are sent again only with the
+periodic announcements (how much of the gain comes from which part is not known:
+docs/can.md). With Fast DDS' 3 s the restarted controller of the fault
 suite got its inputs 0.8 s to never after its start-up line; with 0.25 s it commanded again
-0.23-0.30 s after it (docs/can.md, "A restarted controller").
+0.20-0.59 s after it in 19 of 20 runs, 1.61 s once (docs/can.md).
 
 :func:`apply_default_profile` runs in each node process before ``rclpy.init``
 (:func:`hydroservo_ros.nodes.common.run_nodes`). It leaves the environment alone where the
