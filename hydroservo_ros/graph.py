@@ -176,7 +176,7 @@ def recorder_awaits(axis: str = 'compression') -> str:
     The valve commands and references of the controlled axes: with plant_sim's
     ``lockstep_wait_for: recorder``, sample 0 then waits until the recorder has matched the
     controllers' and references' publishers as well as the plant's, and the bag holds the
-    whole run (discovery between separate processes once took 1.3 s longer for one pair).
+    whole run (in CI the recorder once matched a controller 1.6 s of simulated time late).
     """
     axes = AXES if check('axis', axis, AXIS_CHOICES) == 'both' else (axis,)
     return ','.join(t for one in axes for t in (topics.valve_cmd(one), topics.reference(one)))

@@ -319,7 +319,7 @@ class ControllerNode(BenchNode):
             if previous >= 0 and t - previous > self._stale_ns:
                 # The positions paused (this process stopped, or they stopped coming) for
                 # longer than stale_timeout, and this sample came before the watchdog saw it
-                # (the fault suite's SIGSTOP, 1 in 5 runs): the watchdog's case, not a timing
+                # (the fault suite's SIGSTOP, 3 of 13 runs): the watchdog's case, not a timing
                 # fault. The timing monitor's sample gap tripped here and held the valve
                 # for timing_recovery plus a window (1.12 s) instead of recovery_time.
                 self._timing.reset()
