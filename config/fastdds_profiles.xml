@@ -11,7 +11,7 @@
   parts of discovery are sent again only with the periodic announcements, every 3 s by
   default: a controller killed and restarted next to can_bridge took its positions and
   reference 0.8 s to for ever after its start-up line. With announcements every 0.25 s it
-  commanded again 0.20-0.59 s after it in 19 of 20 fault-suite runs, 1.61 s once
+  commanded again 0.20-0.59 s after it in 25 of 26 fault-suite runs, 1.61 s once
   (docs/can.md).
 -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">

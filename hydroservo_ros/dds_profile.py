@@ -22,7 +22,7 @@ what reaches it meanwhile is lost, and parts of discovery are sent again only wi
 periodic announcements (how much of the gain comes from which part is not known:
 docs/can.md). With Fast DDS' 3 s the restarted controller of the fault
 suite got its inputs 0.8 s to never after its start-up line; with 0.25 s it commanded again
-0.20-0.59 s after it in 19 of 20 runs, 1.61 s once (docs/can.md).
+0.20-0.59 s after it in 25 of 26 runs, 1.61 s once (docs/can.md).
 
 :func:`apply_default_profile` runs in each node process before ``rclpy.init``
 (:func:`hydroservo_ros.nodes.common.run_nodes`). It leaves the environment alone where the

@@ -50,7 +50,7 @@ the new controller's inputs came when Fast DDS' shared memory and its 3 s announ
 them: the publishers write for a while into the killed process's unlinked port
 (eProsima/Fast-DDS #4737, docs/can.md), and a lost answer to the newcomer waits for the next
 announcement. With Fast DDS' defaults control came back 0.9-3.01 s after the start-up line,
-or not within 15 s (1 of 3 runs of one session); with the profile 0.20-0.59 s in 19 of 20
+or not within 15 s (1 of 3 runs of one session); with the profile 0.20-0.59 s in 25 of 26
 runs and 1.61 s once, over shared memory and over UDPv4 alike, two of them beside two busy
 loops (docs/can.md). With the bridge and the rig emulator under SCHED_FIFO
 (config/can_bridge.yaml ``realtime_priority: 50``) beside two busy loops, the bridge's
