@@ -35,7 +35,7 @@ CHILD = r"""
 import json, os, sys, threading
 from hydroservo_ros.scheduling import set_realtime_priority
 started = threading.Event(); done = threading.Event()
-before = threading.Thread(target=lambda: (started.set(), done.wait()))
+before = threading.Thread(target=lambda: (started.set(), done.wait()), daemon=True)
 before.start(); started.wait()
 result = set_realtime_priority(int(sys.argv[1]))
 seen = {}
@@ -44,8 +44,11 @@ def look():
     seen[tid] = (os.sched_getscheduler(tid), os.sched_getparam(tid).sched_priority)
 after = threading.Thread(target=look); after.start(); after.join()
 for tid in os.listdir('/proc/self/task'):
-    seen[int(tid)] = (os.sched_getscheduler(int(tid)),
-                      os.sched_getparam(int(tid)).sched_priority)
+    try:
+        seen[int(tid)] = (os.sched_getscheduler(int(tid)),
+                          os.sched_getparam(int(tid)).sched_priority)
+    except ProcessLookupError:   # a thread that ended after listdir (the joined one, CI)
+        pass
 done.set(); before.join()
 print(json.dumps({'priority': result.priority, 'threads': result.threads,
                   'error': result.error, 'policies': sorted(set(seen.values())),
