@@ -141,9 +141,13 @@ def clock_parameters(context, clock_mode: bool = True) -> dict:
     return graph.clock_parameters(choice(context, 'clock', CLOCKS), clock_mode)
 
 
+#: ``recorder`` choices: the rosbags recorder node, or ``ros2 bag record``.
+RECORDERS = ('node', 'ros2bag')
+
+
 def records_lockstep(context) -> bool:
     """Whether the recorder node records a lockstep run (then sample 0 waits for it)."""
-    return (flag(context, 'record') and choice(context, 'recorder', ('node', 'ros2bag')) == 'node'
+    return (flag(context, 'record') and choice(context, 'recorder', RECORDERS) == 'node'
             and bool(clock_parameters(context)))
 
 
@@ -151,7 +155,7 @@ def recording_actions(context, directory: str) -> list:
     """Return the recorder (node or ``ros2 bag record``) if ``record:=true``, else nothing."""
     if not flag(context, 'record'):
         return []
-    how = choice(context, 'recorder', ('node', 'ros2bag'))
+    how = choice(context, 'recorder', RECORDERS)
     bag = LaunchConfiguration('bag').perform(context).strip()
     if how == 'node':
         overrides = {'output': bag} if bag else {}

@@ -102,6 +102,11 @@ RECORDER_DEPTH = 1000
 AWAIT_POLL_PERIOD = 0.01
 
 
+def _names(text: str) -> list[str]:
+    """Return the topic names in ``text``, separated by commas or whitespace."""
+    return [t for t in re.split(r'[\s,]+', text.strip()) if t]
+
+
 def topic_list(text: str) -> list[str]:
     """Return the topics named in ``text`` (commas or whitespace); empty: the whole table.
 
@@ -109,7 +114,7 @@ def topic_list(text: str) -> list[str]:
         ParameterError: for a topic that is not in the table.
     """
     table = topics.all_topics(AXES)
-    names = [t for t in re.split(r'[\s,]+', text.strip()) if t]
+    names = _names(text)
     if not names:
         return list(table)
     unknown = [t for t in names if t not in table]
@@ -130,7 +135,7 @@ def awaited_topics(text: str, recorded: list[str]) -> list[str]:
     Raises:
         ParameterError: for a topic that is not recorded, or a position.
     """
-    names = [t for t in re.split(r'[\s,]+', text.strip()) if t]
+    names = _names(text)
     allowed = [t for t in recorded if t not in position_topics()]
     wrong = [t for t in names if t not in allowed]
     if wrong:
