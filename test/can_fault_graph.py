@@ -405,6 +405,11 @@ class Graph:
             self.spin(0.05)
         self.fault('controller_killed', ports=ports, control_wait=time.time() - start,
                    position_subscribers=self._subscribers('/compression/position'))
+        # The next fault starts from a steady graph. Right after the restart (control back
+        # in 0.2-0.6 s with the nodes' Fast DDS profile) a lifecycle request reached the
+        # bridge 0.26-0.30 s late in 2 of about 35 runs, while the graph was still taking in
+        # the new participant (docs/can.md); the fault is the deactivate, not that overlap.
+        self.spin(1.0)
 
         # lifecycle deactivate for 0.5 s, then activate
         t = time.time()
