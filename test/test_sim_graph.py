@@ -210,11 +210,13 @@ def test_lockstep_composed_graph_equals_the_in_process_run(ros, processes, tmp_p
     from hydroservo_ros.model.parameters import load_bench
     from hydroservo_ros.nodes.common import stamp_ns
     from hydroservo_ros.params import from_mapping, read_ros_params
-    # The probe sees the samples published after discovery matched it with the process (the
-    # loop does not wait for it: 0.3-1.3 s here); 5 s simulated take 2.5-4 s.
+    # Sample 0 waits for the probe's subscription (lockstep_wait_for): without it the probe
+    # saw only the samples published after discovery matched it with the process (0.3-1.3 s),
+    # and once in a hook run none of the 5 s simulated.
     end, period, axis = 5.0, 1e-3, 'compression'
     extra = tmp_path / 'end.yaml'
-    extra.write_text(f'plant_sim:\n  ros__parameters:\n    lockstep_end_time: {end!r}\n')
+    extra.write_text(f'plant_sim:\n  ros__parameters:\n    lockstep_end_time: {end!r}\n'
+                     f'    lockstep_wait_for: {ros.probe.get_name()}\n')
     positions = ros.collect(topics.position(axis), JointState)
     commands = ros.collect(topics.valve_cmd(axis), JointState)
     proc = sim_graph(processes, '--controller', 'linear', '--clock', 'lockstep', '--ros-args',
