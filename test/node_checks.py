@@ -258,9 +258,12 @@ class ControllerRig:
         ros: The :class:`ros_harness.RosGraph`.
         axis: The axis of the node.
         timeout: Longest wait for discovery and for one command [s].
+        pressures: Whether the node subscribes to the pressures (its law reads them), so
+            that the rig waits for them to match too.
     """
 
-    def __init__(self, ros: Any, axis: str = 'compression', timeout: float = 20.0) -> None:
+    def __init__(self, ros: Any, axis: str = 'compression', timeout: float = 20.0,
+                 pressures: bool = True) -> None:
         """Prepare the inputs of ``axis`` and collect its valve commands."""
         from sensor_msgs.msg import FluidPressure, JointState
         self.ros = ros
@@ -276,10 +279,12 @@ class ControllerRig:
         self.stamp_step_ns = 0         # with a step, each position is stamped one step later
         self._commands = ros.collect(topics.valve_cmd(axis), JointState)
         publishers = [ros.publisher(topics.reference(axis), JointState),
-                      ros.publisher(topics.pressure_bottom(axis), FluidPressure),
-                      ros.publisher(topics.pressure_rod(axis), FluidPressure),
-                      ros.publisher(topics.PUMP_PRESSURE, FluidPressure),
                       ros.publisher(topics.position(axis), JointState)]
+        pressure_publishers = [ros.publisher(topics.pressure_bottom(axis), FluidPressure),
+                               ros.publisher(topics.pressure_rod(axis), FluidPressure),
+                               ros.publisher(topics.PUMP_PRESSURE, FluidPressure)]
+        if pressures:
+            publishers += pressure_publishers
         (collector,) = [s for s in ros.probe.subscriptions
                         if s.topic_name == topics.valve_cmd(axis)]
         matched = ros.spin_until(lambda: all(p.get_subscription_count() >= 1 for p in publishers)

@@ -20,6 +20,7 @@ linear_controller (linear_adaptive) and smc_controller with variant sigmoid
 
 import math
 
+from hydroservo_ros import topics
 from hydroservo_ros.nodes.linear_controller import LinearControllerNode
 from hydroservo_ros.nodes.smc_controller import SmcControllerNode
 from node_checks import collect_diagnostics, ControllerRig, diagnostics_levels, RIG_PARAMS
@@ -51,7 +52,9 @@ def start(ros, name, **params):
     cls, yaml, _, _ = NODES[name]
     node = ros.start(cls, yaml, deadzone='adaptive',
                      diagnostics_period=0.2, deadzone_hold_time=0.05, **params)
-    rig = ControllerRig(ros)
+    # The rig waits for the subscriptions the node has: the P-PI law reads no pressure.
+    pressures = any(s.topic_name == topics.PUMP_PRESSURE for s in node.subscriptions)
+    rig = ControllerRig(ros, pressures=pressures)
     # Discovery is not instant: feed samples until the node computes.
     assert rig.run_until(lambda: node._counts['computed'] > 0, timeout=60.0, period=PERIOD), \
         f'the node never left neutral: {node._reason}, {node._counts}'

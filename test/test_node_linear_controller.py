@@ -66,14 +66,12 @@ def test_topics_types_and_qos_match_the_table(ros):
     check_endpoints(
         ros, node,
         publishes={topics.valve_cmd(axis), topics.DIAGNOSTICS, topics.CONFIG},
-        subscribes={topics.position(axis), topics.pressure_bottom(axis),
-                    topics.pressure_rod(axis), topics.PUMP_PRESSURE, topics.load_cell(axis),
-                    topics.reference(axis)})
+        subscribes={topics.position(axis), topics.reference(axis)})   # what the law reads
 
 
 def test_measurement_leads_to_the_core_controllers_command(ros, tmp_path):
     node = ros.start(LinearControllerNode, params_file(tmp_path, YAML, NAME, **CALM))
-    rig = ControllerRig(ros)
+    rig = ControllerRig(ros, pressures=False)
     rig.p1 = rig.p2 = rig.pump = math.nan   # the P-PI law needs the position only
     positions = [0.2 + 2.0e-5 * k for k in range(300)]
     for k, position in enumerate(positions):
@@ -98,7 +96,7 @@ def test_measurement_leads_to_the_core_controllers_command(ros, tmp_path):
 def test_stale_measurement_gives_neutral_and_warns(ros):
     ros.start(LinearControllerNode, YAML, **RIG_PARAMS, diagnostics_period=0.1)
     diagnostics = collect_diagnostics(ros)
-    rig = ControllerRig(ros)
+    rig = ControllerRig(ros, pressures=False)
     _running(rig)
     text = 'neutral command: no position for more than 0.05 s'
     logged = len(ros.logs(name=NAME, severity='WARN', contains=text))   # also at the start
@@ -113,7 +111,7 @@ def test_stale_measurement_gives_neutral_and_warns(ros):
 def test_nan_position_gives_neutral(ros):
     ros.start(LinearControllerNode, YAML, **RIG_PARAMS, diagnostics_period=0.1)
     diagnostics = collect_diagnostics(ros)
-    rig = ControllerRig(ros)
+    rig = ControllerRig(ros, pressures=False)
     _running(rig)
     rig.position = math.nan
     rig.steps(3)
@@ -129,7 +127,7 @@ def test_fault_latch_is_reset_only_when_auto_reset_allows(ros, tmp_path):
     # CALM: no samples flow during the parameter service calls, and with auto_reset off a
     # stale position would keep the node neutral before the fault is even seen.
     node = ros.start(LinearControllerNode, params_file(tmp_path, YAML, NAME, **CALM))
-    rig = ControllerRig(ros)
+    rig = ControllerRig(ros, pressures=False)
     _running(rig)
     assert ros.set_parameter(NAME, 'auto_reset', False) == 'Set parameter successful'
     node.controller.state[0] = 1.0   # the latched fault flag (kinds.FAULT), as a NaN leaves it
@@ -162,7 +160,7 @@ def test_invalid_updates_are_refused_with_the_reason(ros):
 
 def test_valid_update_takes_effect_and_keeps_the_integrator(ros, tmp_path):
     node = ros.start(LinearControllerNode, params_file(tmp_path, YAML, NAME, **CALM))
-    rig = ControllerRig(ros)
+    rig = ControllerRig(ros, pressures=False)
     _running(rig)
     rig.steps(30)
     ros.spin_for(0.3)                    # a sample the rig sent ahead is computed by now
@@ -185,7 +183,7 @@ def test_stale_timeout_update_reschedules_the_watchdog(ros):
     periods = sorted(t.timer_period_ns for t in node.timers if not t.is_canceled())
     assert periods == [50_000_000, 1_000_000_000]   # min(0.05, 0.2 / 2) s and 1 Hz
     # ... and the node really waits 0.2 s now before it calls a position stale.
-    rig = ControllerRig(ros)
+    rig = ControllerRig(ros, pressures=False)
     _running(rig)
     rig.send_position = False
     stopped = time.monotonic()
@@ -202,7 +200,7 @@ def test_alternating_reasons_are_each_logged_once(ros):
     # "no position". Once seen in the field: 98 warnings in 37 s, one per switch.
     axis = 'traction'
     ros.start(LinearControllerNode, YAML, **RIG_PARAMS, axis=axis)
-    rig = ControllerRig(ros, axis)
+    rig = ControllerRig(ros, axis, pressures=False)
     for _ in range(25):
         ros.publish(topics.position(axis), joint_state(axis, 0.2))
         ros.spin_for(0.12)
@@ -214,7 +212,7 @@ def test_alternating_reasons_are_each_logged_once(ros):
 
 def test_reasons_are_logged_again_after_a_recovery(ros, tmp_path):
     ros.start(LinearControllerNode, params_file(tmp_path, YAML, NAME, **CALM))
-    rig = ControllerRig(ros)
+    rig = ControllerRig(ros, pressures=False)
     _running(rig)
 
     def episode(attribute, reason):
@@ -242,7 +240,7 @@ def test_signal_stops_the_process_with_a_final_neutral_command(ros, processes, t
     calm.write_text(f'{NAME}:\n  ros__parameters:\n    stale_timeout: 2.0\n'
                     '    timing_monitor: false\n')
     proc = processes([NAME, *ros_args(YAML, calm)])
-    rig = ControllerRig(ros, timeout=30.0)
+    rig = ControllerRig(ros, timeout=30.0, pressures=False)
     assert rig.run_until(lambda: rig.commands() and rig.commands()[-1] != 0.0, timeout=30.0), \
         proc.output()
     code = rig.stop_while_driven(proc, signum)

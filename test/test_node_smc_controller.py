@@ -60,9 +60,9 @@ def test_topics_types_and_qos_match_the_table(ros):
     check_endpoints(
         ros, node,
         publishes={topics.valve_cmd(AXIS), topics.DIAGNOSTICS, topics.CONFIG},
+        # What the feed-forward law reads: not the load cell.
         subscribes={topics.position(AXIS), topics.pressure_bottom(AXIS),
-                    topics.pressure_rod(AXIS), topics.PUMP_PRESSURE, topics.load_cell(AXIS),
-                    topics.reference(AXIS)})
+                    topics.pressure_rod(AXIS), topics.PUMP_PRESSURE, topics.reference(AXIS)})
 
 
 def test_axis_from_the_command_line(ros):
@@ -73,7 +73,7 @@ def test_axis_from_the_command_line(ros):
         ros, node,
         publishes={'/traction/valve_cmd', topics.DIAGNOSTICS, topics.CONFIG},
         subscribes={'/traction/position', '/traction/pressure/bottom', '/traction/pressure/rod',
-                    topics.PUMP_PRESSURE, '/traction/load_cell', '/traction/reference'})
+                    topics.PUMP_PRESSURE, '/traction/reference'})
 
 
 def test_measurement_leads_to_the_core_controllers_command(ros, tmp_path):
@@ -126,8 +126,11 @@ def test_each_command_carries_the_stamp_of_the_sample_it_answers(ros, tmp_path):
 
 
 def test_lockstep_computes_once_per_sample_when_all_its_inputs_are_in(ros, tmp_path):
-    """clock_mode lockstep: inputs matched by stamp, in any order (issue 10 item 3)."""
-    from geometry_msgs.msg import WrenchStamped
+    """clock_mode lockstep: inputs matched by stamp, in any order (issue 10 item 3).
+
+    The inputs are those the law reads: the position, the three pressures, the reference;
+    the node does not subscribe to the load cell.
+    """
     from sensor_msgs.msg import FluidPressure
     node = ros.start(SmcControllerNode, params_file(tmp_path, YAML, NAME, **CALM),
                      clock_mode='lockstep')
@@ -143,7 +146,6 @@ def test_lockstep_computes_once_per_sample_when_all_its_inputs_are_in(ros, tmp_p
         return [
             (topics.pressure_bottom(AXIS), stamped(FluidPressure(fluid_pressure=p1), s)),
             (topics.reference(AXIS), joint_state(AXIS, 0.21, 0.0, s)),
-            (topics.load_cell(AXIS), stamped(WrenchStamped(), s)),
             (topics.PUMP_PRESSURE, stamped(FluidPressure(fluid_pressure=pump), s)),
             (topics.position(AXIS), joint_state(AXIS, x, None, s)),
             (topics.pressure_rod(AXIS), stamped(FluidPressure(fluid_pressure=p2), s)),
@@ -167,7 +169,7 @@ def test_lockstep_computes_once_per_sample_when_all_its_inputs_are_in(ros, tmp_p
                                Reference(0.21, 0.0))
         assert got[-1] == ((k + 1) * 1_000_000, pytest.approx(expected, rel=1e-12)), k
     assert got[0][1] != 0.0       # from the first complete sample on, as the offline run
-    ros.publish(*inputs(39, 0.2)[4])            # the same sample again: not computed twice
+    ros.publish(*inputs(39, 0.2)[3])            # the same sample again: not computed twice
     ros.spin_for(0.1)
     assert len(rig.commands()) == before + 40
     assert node._timing_on is False
@@ -176,7 +178,7 @@ def test_lockstep_computes_once_per_sample_when_all_its_inputs_are_in(ros, tmp_p
     # incomplete one's.
     for stamp in (41_000_000, 42_000_000):
         if stamp == 42_000_000:
-            ros.publish(*inputs(41, 0.2)[4])
+            ros.publish(*inputs(41, 0.2)[3])   # its position only
             ros.spin_for(0.1)
         node.on_shutdown()
         assert ros.spin_until(lambda: len(rig.commands()) == before + 41, 10.0), stamp
@@ -266,6 +268,16 @@ def test_classic_variant_ignores_missing_pressures(ros):
     assert ros.set_parameter(NAME, 'variant', 'classic') == 'Set parameter successful'
     assert node.controller.name == 'smc'
     _running(rig)
+    # The classic law reads no pressure: the node no longer subscribes to them, and
+    # subscribes again when the variant goes back to a feed-forward one.
+    pressures = {topics.pressure_bottom(AXIS), topics.pressure_rod(AXIS),
+                 topics.PUMP_PRESSURE}
+    assert not pressures & {s.topic_name for s in node.subscriptions}
+    assert ros.set_parameter(NAME, 'variant', 'sigmoid') == 'Set parameter successful'
+    assert pressures <= {s.topic_name for s in node.subscriptions}
+    rig.send_pressures = True   # stale until they arrive (neutral), then recovery_time
+    count = len(rig.commands())
+    assert rig.run_until(lambda: 0.0 in rig.commands()[count:] and rig.commands()[-1] != 0.0)
 
 
 def test_invalid_updates_are_refused_with_the_reason(ros):

@@ -346,6 +346,38 @@ def _float64_template(ts: Any, types: messages.MessageTypes) -> _CdrTemplate:
                         {'data': '<f8'})
 
 
+def sensor_layout(kind: str, axis: str) -> tuple[bytes, dict[str, int]]:
+    """Return one sensor topic's CDR message with zero fields, and its fields' byte offsets.
+
+    The layout the bags are written with (rosbags' serialization, :class:`_CdrTemplate`), for
+    plant_sim's publishing of serialized messages
+    (:class:`hydroservo_ros.nodes.common.SerializedSensor`).
+
+    Args:
+        kind: 'position' (/<axis>/position), 'p1', 'p2' (the chamber pressures), 'pump'
+            (/pump/pressure) or 'force' (/<axis>/load_cell).
+        axis: The axis of the topic ('pump': ignored).
+
+    Returns:
+        The bytes, and the offsets of 'sec', 'nanosec' (the header stamp, int32 and uint32)
+        and 'value' (the float64 measurement), little-endian.
+    """
+    from rosbags.typesys import Stores, get_typestore
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    types = messages.MessageTypes.from_typestore(ts)
+    frames = {'p1': frame_pressure_bottom(axis), 'p2': frame_pressure_rod(axis),
+              'pump': FRAME_PUMP}
+    if kind == 'position':
+        template, value = _joint_state_template(ts, types, [axis], '', False), 'position'
+    elif kind == 'force':
+        template, value = _wrench_template(ts, types, frame_load_cell(axis)), 'fz'
+    else:
+        template, value = _fluid_pressure_template(ts, types, frames[kind]), 'pressure'
+    offsets = {name: template.fields[key][0]
+               for name, key in (('sec', 'sec'), ('nanosec', 'nanosec'), ('value', value))}
+    return template.template.tobytes(), offsets
+
+
 # -- writing ----------------------------------------------------------------------------------
 @dataclass
 class _Stream:

@@ -43,7 +43,12 @@ recorder's bag and /proc:
 - ``plant_sim``: its achieved rate and late ticks (its /diagnostics);
 - ``controller``: its timing-monitor trips and the neutral episodes it logged;
 - ``tracking``: max |e| over the window and its ratio to the offline lockstep run of the
-  same configuration (:func:`hydroservo_ros.experiment.runner.run_axis`).
+  same configuration (:func:`hydroservo_ros.experiment.runner.run_axis`);
+- ``cpu_steal_percent``: CPU time the hypervisor took from the machine during the run;
+  and once, ``machine_wakeup_latency_ms``: how late an idle process that sleeps to each
+  period wakes up, before and after the runs (``--machine-probe`` s each,
+  :mod:`hydroservo_ros.experiment.machine`): the floor under every delay and interval
+  figure of the graph on this machine at this time.
 
 With ``--clocks`` including ``lockstep`` (the default runs both), one more run per process
 layout puts every node in lockstep (use_sim_time, ``clock_mode: lockstep``, plant_sim's
@@ -83,6 +88,7 @@ import time
 from typing import Any
 
 from hydroservo_ros import graph, topics
+from hydroservo_ros.experiment import machine
 import numpy as np
 
 #: Node process name -> module of its console script.
@@ -131,6 +137,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--config-dir', type=Path, default=None,
                         help='--ros: directory of the parameter files (default: the shipped '
                              'config/)')
+    parser.add_argument('--machine-probe', type=float, default=5.0, metavar='S',
+                        help="--ros: seconds of the machine's own 1 kHz wake-up latency "
+                             'measured before and after the runs, 0 to skip '
+                             '(hydroservo_ros.experiment.machine; default: %(default)s)')
 
 
 def _env() -> dict[str, str]:
@@ -547,6 +557,8 @@ def ros_benchmark(args: argparse.Namespace) -> dict[str, Any]:
     period = 1.0 / load_bench(config / 'bench.yaml').simulation.sensor_rate
     axis = 'compression'
     load_before = os.getloadavg()
+    probe = getattr(args, 'machine_probe', 0.0)
+    machine_before = machine.wakeup_latency(probe, period) if probe > 0 else None
     runs = []
     cases = _cases(args)
     with tempfile.TemporaryDirectory(prefix='hydroservo_bench_ros_') as tmp:
@@ -556,6 +568,7 @@ def ros_benchmark(args: argparse.Namespace) -> dict[str, Any]:
                 raise RuntimeError(f'{work / "bag"} exists: choose another --keep directory')
             load = os.getloadavg()
             priority = 0 if lockstep else args.realtime_priority
+            times = machine.cpu_times()
             run = run_graph(config, args.node_controller, executor, args.duration, work,
                             lockstep, process, priority)
             cpu = run['cpu_percent']
@@ -565,7 +578,8 @@ def ros_benchmark(args: argparse.Namespace) -> dict[str, Any]:
                       'cpu_percent_graph': sum(v for k, v in cpu.items() if k != 'recorder'),
                       'exit_codes': run['exit_codes'],
                       'load_average_before': list(load),
-                      'load_average_after': list(os.getloadavg())}
+                      'load_average_after': list(os.getloadavg()),
+                      'cpu_steal_percent': machine.steal_percent(times, machine.cpu_times())}
             if lockstep:
                 runs.append({'clock': 'lockstep', **common,
                              **lockstep_figures(run['bag'], config, args.node_controller, axis,
@@ -585,7 +599,11 @@ def ros_benchmark(args: argparse.Namespace) -> dict[str, Any]:
                          f'{args.node_controller}_controller, reference (sine)',
             'axis': axis, 'duration_s': args.duration, 'sample_period_s': period,
             'cpu_count': os.cpu_count(), 'load_average_1min_before': load_before[0],
-            'load_average_1min_after': os.getloadavg()[0], 'runs': runs}
+            'load_average_1min_after': os.getloadavg()[0],
+            'machine_wakeup_latency_ms': {
+                'before': machine_before,
+                'after': machine.wakeup_latency(probe, period) if probe > 0 else None},
+            'runs': runs}
 
 
 #: The targets of issue 10 for the real-time 1 kHz graph (what :func:`targets` checks).

@@ -461,6 +461,82 @@ def fill_sensor_message(msg: Any, kind: str, m: Any, stamp_ns: int) -> None:
         msg.fluid_pressure = m.pressure_pump
 
 
+#: Field of the AxisMeasurement each sensor kind of :func:`sensor_outputs` carries.
+SENSOR_FIELDS = {'position': 'position', 'p1': 'pressure_bottom', 'p2': 'pressure_rod',
+                 'force': 'load_force', 'pump': 'pressure_pump'}
+
+
+class SerializedSensor:
+    """The CDR bytes of one sensor topic's message, filled in place and published as bytes.
+
+    rclpy's ``Publisher.publish`` takes serialized bytes as well as a message (rcl's
+    ``publish_serialized_message``); a sensor message of the bench differs from sample to
+    sample only in its stamp and its value, so plant_sim keeps each one's bytes and writes
+    those three fields at their offsets, skipping the conversion of a Python message that
+    ``publish`` does otherwise: about 3-5 us of the 8-9 us a publish costs, nine times a
+    sample at 1 kHz (issue 10).
+
+    The bytes and offsets are those the bags are written with
+    (:func:`hydroservo_ros.experiment.bag.sensor_layout`, rosbags' serialization: rclpy's
+    own ``serialize_message`` returns trailing bytes past the message, which rosbags' reader
+    refuses). At start-up a filled copy is read back with rclpy's ``deserialize_message``
+    and must equal the topic's message filled the usual way
+    (:func:`fill_sensor_message`).
+
+    Args:
+        msg: The topic's message template (:func:`sensor_outputs`).
+        kind: Its sensor kind ('position', 'p1', 'p2', 'force' or 'pump').
+        axis: Its axis.
+
+    Raises:
+        ValueError: the bytes do not read back as that message (another message layout):
+            publish messages instead.
+    """
+
+    def __init__(self, msg: Any, kind: str, axis: str) -> None:
+        import copy
+        import struct
+
+        from rclpy.serialization import deserialize_message
+
+        from hydroservo_ros.experiment.bag import sensor_layout
+        self._field = SENSOR_FIELDS[kind]
+        template, offsets = sensor_layout(kind, axis)
+        self._buffer = bytearray(template)
+        self._sec = (struct.Struct('<i'), offsets['sec'])
+        self._nanosec = (struct.Struct('<I'), offsets['nanosec'])
+        self._value = (struct.Struct('<d'), offsets['value'])
+        stamp, value = 1_234_567_890_123_456_789, -0.123456789e5
+        expected = copy.deepcopy(msg)
+        fill_sensor_message(expected, kind, _Value(self._field, value), stamp)
+        if deserialize_message(self.serialize(stamp, value), type(msg)) != expected:
+            raise ValueError(f'the CDR bytes of {kind} ({axis}) do not read back as the '
+                             'message')
+
+    def serialize(self, stamp_ns: int, value: float) -> bytes:
+        """Return the message's bytes with this stamp [ns] and value (SI units)."""
+        sec, nanosec = divmod(stamp_ns, NS_PER_S)
+        buf = self._buffer
+        packer, offset = self._sec
+        packer.pack_into(buf, offset, sec)
+        packer, offset = self._nanosec
+        packer.pack_into(buf, offset, nanosec)
+        packer, offset = self._value
+        packer.pack_into(buf, offset, value)
+        return bytes(buf)
+
+    def fill(self, measurement: Any, stamp_ns: int) -> bytes:
+        """Return the bytes of this topic's sample of an AxisMeasurement, stamped ``stamp_ns``."""
+        return self.serialize(stamp_ns, getattr(measurement, self._field))
+
+
+class _Value:
+    """An AxisMeasurement stand-in carrying one field, for :class:`SerializedSensor`'s check."""
+
+    def __init__(self, field: str, value: float) -> None:
+        setattr(self, field, value)
+
+
 # -- valve commands ----------------------------------------------------------------------------
 def command_message(axis: str) -> Any:
     """Return a /<axis>/valve_cmd message (sensor_msgs/JointState, joint ``axis``, effort)."""

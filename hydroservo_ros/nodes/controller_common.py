@@ -31,21 +31,26 @@ When it computes
     publishes neutral when position messages stop.
 
 Inputs and safety
-    The law gets the latest value of every sensor of its axis (position, both chamber
-    pressures, pump pressure, load cell) and of the reference. The channels the law needs
-    (position for every law; the pressures for the sliding-mode feed-forward variants) and
-    the reference must be fresh (received within ``stale_timeout``, receive time of the node
-    clock) and finite, else the node publishes neutral (0.0), logs a warning and reports
-    WARN (stale) or ERROR (not finite, controller fault) on /diagnostics. Channels the law
-    does not use are passed as their latest fresh finite value, else 0.0. Each distinct
-    reason is logged once per neutral episode (until control resumes), whatever order the
-    reasons come in, and in a later episode again at most once per ``REASON_LOG_PERIOD``.
+    The node subscribes to the sensors its law reads, and only to those: the position for
+    every law, the chamber and pump pressures for the sliding-mode feed-forward variants
+    (:meth:`ControllerNode.required_channels`), and the reference. No law reads the load
+    cell, and the P-PI law no pressure: each subscription of a 1 kHz topic costs the process
+    about 3 % of a core (take, deserialisation, callback; issue 10), so a channel the law
+    does not read is neither subscribed nor taken, and goes into the law's measurement
+    vector as 0.0. A gain update that changes the channels (``variant``) subscribes or
+    unsubscribes them; a newly subscribed one is stale until its first sample (neutral,
+    then ``recovery_time``). The channels the law reads and the reference must be fresh
+    (received within ``stale_timeout``, receive time of the node clock) and finite, else
+    the node publishes neutral (0.0), logs a warning and reports WARN (stale) or ERROR (not
+    finite, controller fault) on /diagnostics. Each distinct reason is logged once per
+    neutral episode (until control resumes), whatever order the reasons come in, and in a
+    later episode again at most once per ``REASON_LOG_PERIOD``.
 
 Lockstep (``clock_mode: lockstep``, with use_sim_time; launch argument ``clock:=lockstep``)
-    The law is computed once per sample, when the position, both chamber pressures, the pump
-    pressure, the load cell and the reference stamped with that sample's stamp have all
-    arrived, whatever order DDS delivers them in, and from the first complete sample on (the
-    in-process runner's sequence); the command carries that stamp, which tells plant_sim the
+    The law is computed once per sample, when the position, the other channels the law reads
+    and the reference stamped with that sample's stamp have all arrived, whatever order DDS
+    delivers them in, and from the first complete sample on (the in-process runner's
+    sequence); the command carries that stamp, which tells plant_sim the
     sample it answers (:mod:`hydroservo_ros.experiment.lockstep`). Staleness is judged on
     simulated time; the timing monitor is off (simulated timing is regular by construction).
 
@@ -178,18 +183,11 @@ class ControllerNode(BenchNode):
         axis = self.axis
         self._cmd_msg = command_message(axis)
         self._cmd_pub = self.create_publisher(JointState, topics.valve_cmd(axis), COMMAND_QOS)
-        from geometry_msgs.msg import WrenchStamped
-        from sensor_msgs.msg import FluidPressure
         self.create_subscription(JointState, topics.position(axis), self._on_position,
                                  SENSOR_QOS)
-        self.create_subscription(FluidPressure, topics.pressure_bottom(axis),
-                                 self._pressure_callback(PRESSURE_BOTTOM), SENSOR_QOS)
-        self.create_subscription(FluidPressure, topics.pressure_rod(axis),
-                                 self._pressure_callback(PRESSURE_ROD), SENSOR_QOS)
-        self.create_subscription(FluidPressure, topics.PUMP_PRESSURE,
-                                 self._pressure_callback(PRESSURE_PUMP), SENSOR_QOS)
-        self.create_subscription(WrenchStamped, topics.load_cell(axis), self._on_load_cell,
-                                 SENSOR_QOS)
+        self._channel_subscriptions: dict[int, Any] = {}
+        self._matched_slots: tuple[int, ...] = (POSITION,)
+        self._subscribe_channels()
         self.create_subscription(JointState, topics.reference(axis), self._on_reference,
                                  REFERENCE_QOS)
         self._diagnostics = DiagnosticsPublisher(self)
@@ -206,7 +204,7 @@ class ControllerNode(BenchNode):
         raise NotImplementedError
 
     def required_channels(self, law: Any) -> tuple[int, ...]:
-        """Measurement channels (indices) the law needs fresh and finite."""
+        """Measurement channels (indices) the law reads: subscribed, needed fresh and finite."""
         return (POSITION,)
 
     # -- parameters ----------------------------------------------------------------------------
@@ -253,6 +251,7 @@ class ControllerNode(BenchNode):
         # Validated: apply (rclpy stores the values right after this callback succeeds).
         self.controller = controller
         self._required = self.required_channels(law)
+        self._subscribe_channels()
         self._cache_options(options)
         if timers:
             self._make_timers()
@@ -274,6 +273,31 @@ class ControllerNode(BenchNode):
                              controllers={self.axis: self.controller.name})
 
     # -- subscriptions -------------------------------------------------------------------------
+    def _subscribe_channels(self) -> None:
+        """Subscribe to the channels the law reads besides the position; drop the others."""
+        wanted = set(self._required) - {POSITION}
+        for channel in sorted(set(self._channel_subscriptions) - wanted):
+            self.destroy_subscription(self._channel_subscriptions.pop(channel))
+            self._meas[channel] = math.nan
+            self._meas_ns[channel] = -(2 ** 62)
+            self._stamps[channel] = -1
+        for channel in sorted(wanted - set(self._channel_subscriptions)):
+            self._channel_subscriptions[channel] = self._channel_subscription(channel)
+        self._matched_slots = (POSITION, *sorted(self._channel_subscriptions))
+
+    def _channel_subscription(self, channel: int) -> Any:
+        from geometry_msgs.msg import WrenchStamped
+        from sensor_msgs.msg import FluidPressure
+        axis = self.axis
+        if channel == LOAD_FORCE:
+            return self.create_subscription(WrenchStamped, topics.load_cell(axis),
+                                            self._on_load_cell, SENSOR_QOS)
+        topic = {PRESSURE_BOTTOM: topics.pressure_bottom(axis),
+                 PRESSURE_ROD: topics.pressure_rod(axis),
+                 PRESSURE_PUMP: topics.PUMP_PRESSURE}[channel]
+        return self.create_subscription(FluidPressure, topic, self._pressure_callback(channel),
+                                        SENSOR_QOS)
+
     def _pressure_callback(self, channel: int):
         def callback(msg: Any) -> None:
             self._meas[channel] = msg.fluid_pressure
@@ -335,8 +359,9 @@ class ControllerNode(BenchNode):
         if slot is not None:
             stamp = msg.header.stamp
             self._stamps[slot] = stamp.sec * NS_PER_S + stamp.nanosec
-        sample = self._stamps[POSITION]
-        if sample == self._done_stamp or any(s != sample for s in self._stamps):
+        stamps = self._stamps
+        sample = stamps[POSITION]
+        if sample == self._done_stamp or any(stamps[c] != sample for c in self._matched_slots):
             return
         reference = self._refs.get(sample)
         if reference is None:
@@ -382,13 +407,9 @@ class ControllerNode(BenchNode):
             return 'reference not finite', messages.ERROR
         return None
 
-    def _value(self, channel: int, t: int) -> float:
-        value = self._meas[channel]
-        if channel in self._required:
-            return value
-        if t - self._meas_ns[channel] > self._stale_ns or not math.isfinite(value):
-            return 0.0
-        return value
+    def _value(self, channel: int) -> float:
+        # A channel the law does not read is not subscribed (module docstring): 0.0.
+        return self._meas[channel] if channel in self._required else 0.0
 
     def _step(self, t: int, stamp_ns: int = 0) -> None:
         bad = self._bad_input(t)
@@ -432,10 +453,8 @@ class ControllerNode(BenchNode):
             sample_s = (t - self._epoch_ns) * 1e-9
         self._sample_s = sample_s
         measurement = AxisMeasurement(sample_s, self._meas[POSITION],
-                                      self._value(PRESSURE_BOTTOM, t),
-                                      self._value(PRESSURE_ROD, t),
-                                      self._value(PRESSURE_PUMP, t),
-                                      self._value(LOAD_FORCE, t))
+                                      self._value(PRESSURE_BOTTOM), self._value(PRESSURE_ROD),
+                                      self._value(PRESSURE_PUMP), self._value(LOAD_FORCE))
         u = self.controller.update(sample_s, measurement,
                                    Reference(self._ref_pos, self._ref_vel))
         if self.controller.fault or not math.isfinite(u):

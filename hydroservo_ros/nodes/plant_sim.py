@@ -39,6 +39,12 @@ Timing
     late ticks (ticks that had to integrate more than one period) and the worst lag (how late
     the oldest missed sample was), per window and in total.
 
+Publishing
+    Each sensor topic's message is published as its serialized bytes, filled in place
+    (:class:`~hydroservo_ros.nodes.common.SerializedSensor`: only the stamp and the value
+    change from sample to sample), which spares rclpy converting nine Python messages a
+    sample; subscribers receive the same messages.
+
 Lockstep (``clock_mode: lockstep``; launch argument ``clock:=lockstep``)
     No sensor-rate timer: the node publishes sample k (every sensor topic, stamped with its
     simulated instant k T from 0) and /clock (rosgraph_msgs/Clock at k T), and integrates the
@@ -65,7 +71,7 @@ common.CommandClock`), so commands that queued up behind a stalled controller ar
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, Callable
 
 from hydroservo_ros import messages, topics
 from hydroservo_ros.experiment.lockstep import LockstepGate, NEUTRAL, RESEND
@@ -76,7 +82,8 @@ from hydroservo_ros.nodes.common import (BenchNode, CLOCK_QOS, COMMAND_QOS, Comm
                                          ConfigPublisher, DiagnosticsPublisher,
                                          fill_sensor_message, now_ns, NS_PER_S,
                                          ParameterGroups, PLANT_SIM, run,
-                                         sensor_outputs, SENSOR_QOS, set_stamp)
+                                         sensor_outputs, SENSOR_QOS, SerializedSensor,
+                                         set_stamp)
 from hydroservo_ros.nodes.options import PLANT_SIM_READ_ONLY, PlantSimOptions
 
 NODE_NAME = PLANT_SIM
@@ -294,10 +301,11 @@ class PlantSimNode(BenchNode):
 
         from sensor_msgs.msg import JointState
         self._command_clock = CommandClock(self.get_logger(), options.command_timeout)
-        self._out: list[tuple[Any, Any, str, Any]] = []   # (publisher, message, axis, kind)
+        # (publisher, payload of an AxisMeasurement and a stamp, axis, kind)
+        self._out: list[tuple[Any, Callable[[Any, int], Any], str, str]] = []
         for msg_type, topic, axis, kind, msg in sensor_outputs():
-            self._out.append((self.create_publisher(msg_type, topic, SENSOR_QOS), msg, axis,
-                              kind))
+            self._out.append((self.create_publisher(msg_type, topic, SENSOR_QOS),
+                              self._payload(msg, kind, axis), axis, kind))
         self._lockstep = (LockstepDriver(self, options)
                           if options.clock_mode == 'lockstep' else None)
         for axis in AXES:
@@ -319,6 +327,18 @@ class PlantSimNode(BenchNode):
             + ('real time' if self._lockstep is None else
                f'lockstep on /clock, waiting for the commands of '
                f'{", ".join(self._lockstep.axes)}'))
+
+    def _payload(self, msg: Any, kind: str, axis: str) -> Callable[[Any, int], Any]:
+        """Return what builds one sensor topic's payload: its CDR bytes, else its message."""
+        try:
+            return SerializedSensor(msg, kind, axis).fill
+        except ValueError as exc:   # not a fixed CDR layout: publish the message itself
+            self.warn_throttled('serialized', f'publishing messages, not bytes: {exc}')
+
+        def fill(measurement: Any, stamp_ns: int) -> Any:
+            fill_sensor_message(msg, kind, measurement, stamp_ns)
+            return msg
+        return fill
 
     def _make_diag_timer(self) -> None:
         if self._diag_timer is not None:
@@ -438,15 +458,12 @@ class PlantSimNode(BenchNode):
         """Publish every sensor topic of ``measurement``, stamped ``stamp_ns``, in ``order``."""
         out = self._out
         for i in order:
-            pub, msg, axis, kind = out[i]
-            fill_sensor_message(msg, kind, measurement[axis], stamp_ns)
-            pub.publish(msg)
+            pub, payload, axis, _ = out[i]
+            pub.publish(payload(measurement[axis], stamp_ns))
 
     def _publish(self, measurement: dict[str, Any], stamp_ns: int) -> None:
-        for pub, msg, axis, kind in self._out:
-            m = measurement[axis]
-            fill_sensor_message(msg, kind, m, stamp_ns)
-            pub.publish(msg)
+        for pub, payload, axis, _ in self._out:
+            pub.publish(payload(measurement[axis], stamp_ns))
 
     # -- diagnostics -------------------------------------------------------------------------
     def _publish_diagnostics(self) -> None:
