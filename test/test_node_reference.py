@@ -124,6 +124,29 @@ def test_topics_types_and_qos_match_the_table(ros):
                     subscribes={topics.position('traction')})
 
 
+def test_position_subscription_only_while_the_node_needs_it(ros):
+    # Real time: the positions start the profile, then only the excite guard needs them.
+    from hydroservo_ros.nodes.reference import ReferenceNode
+    node = ros.start(ReferenceNode, YAML, rate=200.0)
+    refs = _references(ros)
+
+    def subscribed():
+        return topics.position(AXIS) in {s.topic_name for s in node.subscriptions}
+    assert subscribed()
+    ros.wait_for_subscribers(topics.position(AXIS))
+    ros.publish(topics.position(AXIS), joint_state(AXIS, 0.2))
+    assert ros.spin_until(lambda: not subscribed(), timeout=10.0)
+    assert ros.wait_for_log('profile time starts', timeout=10.0)
+    n = len(refs)
+    assert ros.spin_until(lambda: len(refs) > n + 20, timeout=10.0)   # still publishing
+    assert ros.set_parameter('/reference', 'profile.kind', 'excite') == \
+        'Set parameter successful'
+    assert subscribed()
+    assert ros.set_parameter('/reference', 'profile.kind', 'sine') == \
+        'Set parameter successful'
+    assert ros.spin_until(lambda: not subscribed(), timeout=10.0)
+
+
 @pytest.mark.slow
 def test_profile_time_starts_with_the_first_position_then_follows_the_profile(ros, processes):
     proc, references, diagnostics = _process(ros, processes)

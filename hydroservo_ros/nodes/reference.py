@@ -24,8 +24,13 @@ parameter file (``bench_file``) so it is not a second copy of the number. With
 ``start_with_position`` (default) the profile time starts at the first /<axis>/position
 message, so a plant that takes long to start (JIT compilation, a rig being powered) still sees
 the whole profile, start delay included; until then the profile's value at time 0 is
-published. A valid profile update takes effect at the next sample; with ``restart_on_change``
-the profile time restarts (its ``start_delay`` counts again from the update).
+published. In real time the node then keeps its position subscription only while it needs
+it, for the excite profile's guard (below), and otherwise unsubscribes (and subscribes again
+when the profile becomes excite): a 1 kHz subscription costs the process some 3-5 % of a
+core, and in the composed graph its callback ran before the controller's on every sample
+(issue 10). A NaN position is the controller's to refuse (neutral, ERROR). A valid profile
+update takes effect at the next sample; with ``restart_on_change`` the profile time restarts
+(its ``start_delay`` counts again from the update).
 
 Lockstep (``clock_mode: lockstep``, launch argument ``clock:=lockstep``)
     No timer: one reference per /<axis>/position sample, stamped with that sample's stamp, at
@@ -94,8 +99,9 @@ class ReferenceNode(BenchNode):
         self._msg = JointState(header=Header(frame_id=''), name=[self.axis], position=[0.0],
                                velocity=[0.0], effort=[])
         self._pub = self.create_publisher(JointState, topics.reference(self.axis), REFERENCE_QOS)
-        self._position_sub = self.create_subscription(
-            JointState, topics.position(self.axis), self._on_position, SENSOR_QOS)
+        self._msg_type = JointState
+        self._position_sub = None
+        self._update_position_subscription()
         self._diagnostics = DiagnosticsPublisher(self)
         self._config = ConfigPublisher(self)
         self._config.publish(flatten(params), stroke=self.stroke)
@@ -124,6 +130,7 @@ class ReferenceNode(BenchNode):
         previous = self._params
         self._params = params
         self._make_timers(params, previous)
+        self._update_position_subscription()
         if params.profile != previous.profile:
             self._guard_tripped = False  # a new profile is the operator's restart
             if params.restart_on_change:
@@ -131,6 +138,20 @@ class ReferenceNode(BenchNode):
                 self._t0_stamp = self._last_stamp = self._ahead = None
             self.get_logger().info(f'profile now {params.profile}')
         self._config.publish(flatten(params), stroke=self.stroke)
+
+    def _position_needed(self) -> bool:
+        """Whether the node needs the positions: lockstep, the excite guard, the start."""
+        return (self._lockstep or self._params.profile.kind == 'excite'
+                or (self._params.start_with_position and not self._plant_seen))
+
+    def _update_position_subscription(self) -> None:
+        needed = self._position_needed()
+        if needed and self._position_sub is None:
+            self._position_sub = self.create_subscription(
+                self._msg_type, topics.position(self.axis), self._on_position, SENSOR_QOS)
+        elif not needed and self._position_sub is not None:
+            self.destroy_subscription(self._position_sub)
+            self._position_sub = None
 
     def _on_position(self, msg: Any) -> None:
         position = float(msg.position[0]) if len(msg.position) else math.nan
@@ -170,6 +191,8 @@ class ReferenceNode(BenchNode):
         if self._t0_ns is None and not waiting:
             self._t0_ns = t
         self._publish_at(t, 0.0 if self._t0_ns is None else (t - self._t0_ns) / NS_PER_S)
+        if self._position_sub is not None and self._plant_seen:
+            self._update_position_subscription()   # (here: not in its own callback)
 
     def _publish_at(self, t: int, tau: float) -> None:
         """Publish the profile at its time ``tau`` [s], stamped ``t`` [ns]."""
