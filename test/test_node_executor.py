@@ -129,3 +129,23 @@ def test_events_executor_refuses_two_argument_subscription_callbacks(ros):
         executor.remove_node(node)
         executor.shutdown(timeout_sec=0.0)
         node.destroy_node()
+
+
+def test_now_ns_reads_the_node_clock_with_and_without_simulated_time(ros):
+    import rclpy
+    from rclpy.parameter import Parameter
+
+    from hydroservo_ros.nodes.common import now_ns
+    node = rclpy.create_node('now_ns_probe', context=ros.context)
+    try:
+        clock = node.get_clock()
+        for _ in range(200):      # the system time, read directly: between two clock readings
+            before = clock.now().nanoseconds
+            t = now_ns(node)
+            assert before <= t <= clock.now().nanoseconds
+        # Simulated time with no /clock yet: the clock reads 0, and so does now_ns.
+        node.set_parameters([Parameter('use_sim_time', value=True)])
+        assert clock.ros_time_is_active
+        assert now_ns(node) == clock.now().nanoseconds == 0
+    finally:
+        node.destroy_node()

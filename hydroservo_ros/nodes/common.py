@@ -92,6 +92,7 @@ import logging
 import math
 import signal
 import threading
+import time
 from typing import Any, Callable, Iterable, Mapping, Sequence
 
 from hydroservo_ros import messages, topics
@@ -103,6 +104,7 @@ from hydroservo_ros.scheduling import SchedulingResult, set_realtime_priority
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
 import rclpy
+from rclpy.clock import ClockType
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 try:
@@ -342,8 +344,17 @@ def check_unknown_overrides(node: Node) -> None:
 
 # -- time --------------------------------------------------------------------------------------
 def now_ns(node: Node) -> int:
-    """Return the current time of the node's clock [ns]."""
-    return node.get_clock().now().nanoseconds
+    """Return the current time of the node's clock [ns].
+
+    A node's clock is ROS time; while no /clock drives it (``use_sim_time`` false) that is
+    rcl's system time, CLOCK_REALTIME, which ``time.time_ns()`` reads in 0.1 us, where
+    ``Clock.now()`` takes about 4 us with its Time object: nine calls a sample at 1 kHz
+    (issue 10). With simulated time active, the clock's own reading.
+    """
+    clock = node.get_clock()
+    if clock.clock_type is ClockType.ROS_TIME and not clock.ros_time_is_active:
+        return time.time_ns()
+    return clock.now().nanoseconds
 
 
 def set_stamp(stamp: Any, ns: int) -> None:
