@@ -61,8 +61,9 @@ class ControllerNodeOptions:
     """Node-level parameters of the controller nodes (next to the law's gains)."""
 
     axis: str = param('compression', '-', 'lab setup',
-                      'axis this node controls: subscribes /<axis>/position, pressures, load '
-                      'cell and reference, publishes /<axis>/valve_cmd', choices=AXES)
+                      'axis this node controls: subscribes /<axis>/position, the pressures '
+                      'its law reads and /<axis>/reference, publishes /<axis>/valve_cmd',
+                      choices=AXES)
     control_period: float = param(
         1.0e-3, 's', 'plant_sim sensor_rate (1 kHz)',
         'nominal period of the position samples; the law is computed on every sample and '
@@ -107,8 +108,8 @@ class ControllerNodeOptions:
     clock_mode: str = param(
         'realtime', '-', 'issue 10 (lockstep over ROS)',
         _CLOCK_MODE_TEXT + '. In lockstep the law is computed once per sample, when the '
-        'position, both pressures, the pump pressure, the load cell and the reference of that '
-        'stamp have all arrived, from the first complete sample on; the timing monitor is off',
+        'position, the pressures the law reads and the reference of that stamp have all '
+        'arrived, from the first complete sample on; the timing monitor is off',
         choices=CLOCK_MODES)
 
 
