@@ -35,7 +35,7 @@ Inputs and safety
     every law, the chamber and pump pressures for the sliding-mode feed-forward variants
     (:meth:`ControllerNode.required_channels`), and the reference. No law reads the load
     cell, and the P-PI law no pressure: each subscription of a 1 kHz topic costs the process
-    about 3 % of a core (take, deserialisation, callback; issue 10), so a channel the law
+    3-5 % of a core (take, deserialisation, callback; issue 10), so a channel the law
     does not read is neither subscribed nor taken, and goes into the law's measurement
     vector as 0.0. A gain update that changes the channels (``variant``) subscribes or
     unsubscribes them; a newly subscribed one is stale until its first sample (neutral,
