@@ -56,9 +56,13 @@ def test_bytes_read_back_as_the_filled_message(index):
         assert back.header.stamp.sec * 10 ** 9 + back.header.stamp.nanosec == stamp
         assert back.header.frame_id == template.header.frame_id
         value = getattr(measurement, SENSOR_FIELDS[kind])
-        got = {'position': lambda: back.position[0], 'force': lambda: back.wrench.force.z}.get(
-            kind, lambda: back.fluid_pressure)()
-        assert got == value or (got != got and value != value)
+        if kind == 'position':
+            got = back.position[0]
+        elif kind == 'force':
+            got = back.wrench.force.z
+        else:
+            got = back.fluid_pressure
+        assert got == value
 
 
 def test_a_message_of_another_layout_is_refused():

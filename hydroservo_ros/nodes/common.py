@@ -506,12 +506,14 @@ class SerializedSensor:
 
     def __init__(self, msg: Any, kind: str, axis: str) -> None:
         import copy
+        import operator
         import struct
 
         from rclpy.serialization import deserialize_message
 
         from hydroservo_ros.experiment.bag import sensor_layout
-        self._field = SENSOR_FIELDS[kind]
+        from hydroservo_ros.model.measurement import AxisMeasurement
+        self._value_of = operator.attrgetter(SENSOR_FIELDS[kind])
         template, offsets = sensor_layout(kind, axis)
         self._buffer = bytearray(template)
         self._sec = (struct.Struct('<i'), offsets['sec'])
@@ -519,7 +521,7 @@ class SerializedSensor:
         self._value = (struct.Struct('<d'), offsets['value'])
         stamp, value = 1_234_567_890_123_456_789, -0.123456789e5
         expected = copy.deepcopy(msg)
-        fill_sensor_message(expected, kind, _Value(self._field, value), stamp)
+        fill_sensor_message(expected, kind, AxisMeasurement(0.0, *[value] * 5), stamp)
         if deserialize_message(self.serialize(stamp, value), type(msg)) != expected:
             raise ValueError(f'the CDR bytes of {kind} ({axis}) do not read back as the '
                              'message')
@@ -538,14 +540,7 @@ class SerializedSensor:
 
     def fill(self, measurement: Any, stamp_ns: int) -> bytes:
         """Return the bytes of this topic's sample of an AxisMeasurement, stamped ``stamp_ns``."""
-        return self.serialize(stamp_ns, getattr(measurement, self._field))
-
-
-class _Value:
-    """An AxisMeasurement stand-in carrying one field, for :class:`SerializedSensor`'s check."""
-
-    def __init__(self, field: str, value: float) -> None:
-        setattr(self, field, value)
+        return self.serialize(stamp_ns, self._value_of(measurement))
 
 
 # -- valve commands ----------------------------------------------------------------------------

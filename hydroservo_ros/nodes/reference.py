@@ -99,7 +99,6 @@ class ReferenceNode(BenchNode):
         self._msg = JointState(header=Header(frame_id=''), name=[self.axis], position=[0.0],
                                velocity=[0.0], effort=[])
         self._pub = self.create_publisher(JointState, topics.reference(self.axis), REFERENCE_QOS)
-        self._msg_type = JointState
         self._position_sub = None
         self._update_position_subscription()
         self._diagnostics = DiagnosticsPublisher(self)
@@ -145,10 +144,11 @@ class ReferenceNode(BenchNode):
                 or (self._params.start_with_position and not self._plant_seen))
 
     def _update_position_subscription(self) -> None:
+        from sensor_msgs.msg import JointState
         needed = self._position_needed()
         if needed and self._position_sub is None:
             self._position_sub = self.create_subscription(
-                self._msg_type, topics.position(self.axis), self._on_position, SENSOR_QOS)
+                JointState, topics.position(self.axis), self._on_position, SENSOR_QOS)
         elif not needed and self._position_sub is not None:
             self.destroy_subscription(self._position_sub)
             self._position_sub = None
