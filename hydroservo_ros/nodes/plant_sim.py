@@ -71,7 +71,7 @@ common.CommandClock`), so commands that queued up behind a stalled controller ar
 from __future__ import annotations
 
 import math
-from typing import Any, Callable
+from typing import Any, Callable, Iterable
 
 from hydroservo_ros import messages, topics
 from hydroservo_ros.experiment.lockstep import LockstepGate, NEUTRAL, RESEND
@@ -454,7 +454,7 @@ class PlantSimNode(BenchNode):
         self._publish(self.plant.measure(), self._t0_ns + self._steps * period_ns)
 
     def publish_sample(self, measurement: dict[str, Any], stamp_ns: int,
-                       order: list[int]) -> None:
+                       order: Iterable[int]) -> None:
         """Publish every sensor topic of ``measurement``, stamped ``stamp_ns``, in ``order``."""
         out = self._out
         for i in order:
@@ -462,8 +462,7 @@ class PlantSimNode(BenchNode):
             pub.publish(payload(measurement[axis], stamp_ns))
 
     def _publish(self, measurement: dict[str, Any], stamp_ns: int) -> None:
-        for pub, payload, axis, _ in self._out:
-            pub.publish(payload(measurement[axis], stamp_ns))
+        self.publish_sample(measurement, stamp_ns, range(len(self._out)))
 
     # -- diagnostics -------------------------------------------------------------------------
     def _publish_diagnostics(self) -> None:
