@@ -182,18 +182,28 @@ def recorder_awaits(axis: str = 'compression') -> str:
     return ','.join(t for one in axes for t in (topics.valve_cmd(one), topics.reference(one)))
 
 
-def with_realtime_priority(specs: list[NodeSpec], priority: int) -> list[NodeSpec]:
-    """Return ``specs`` with ``realtime_priority`` (SCHED_FIFO, 1-99) set last; 0: as they are.
+def with_scheduling(specs: list[NodeSpec], priority: int = 0,
+                    cpu_affinity: str = '') -> list[NodeSpec]:
+    """Return ``specs`` with ``realtime_priority`` and ``cpu_affinity`` set last where given.
+
+    Args:
+        specs: The nodes.
+        priority: SCHED_FIFO priority (1-99); 0: as the files say.
+        cpu_affinity: CPU list in ``taskset -c`` form; '': as the files say.
 
     Raises:
-        ValueError: a priority outside 0-99
-            (:func:`hydroservo_ros.scheduling.check_realtime_priority`).
+        ValueError: a priority outside 0-99, or a CPU list this machine cannot run
+            (:mod:`hydroservo_ros.scheduling`).
     """
-    from hydroservo_ros.scheduling import check_realtime_priority
-    if not check_realtime_priority(priority):
+    from hydroservo_ros.scheduling import check_realtime_priority, parse_cpu_list
+    extra: dict[str, Any] = {}
+    if check_realtime_priority(priority):
+        extra['realtime_priority'] = priority
+    if parse_cpu_list(cpu_affinity):
+        extra['cpu_affinity'] = cpu_affinity
+    if not extra:
         return specs
-    return [NodeSpec(s.executable, s.name, s.parameters + ({'realtime_priority': priority},))
-            for s in specs]
+    return [NodeSpec(s.executable, s.name, s.parameters + (extra,)) for s in specs]
 
 
 def sim_specs(directory: str | os.PathLike, controller: str = 'smc', variant: str = 'sigmoid',

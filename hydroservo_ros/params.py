@@ -30,7 +30,7 @@ import math
 from pathlib import Path
 import textwrap
 import typing
-from typing import Any, Iterator, Mapping, TypeVar
+from typing import Any, Callable, Iterator, Mapping, TypeVar
 
 import yaml
 
@@ -52,6 +52,10 @@ class ParamSpec:
         low: Smallest allowed value (inclusive) for numbers, None if unbounded.
         high: Largest allowed value (inclusive) for numbers, None if unbounded.
         choices: Allowed values for strings.
+        check: For strings of a form of their own (a CPU list, which may also come as an
+            int): ``check(value, label)`` returns the string to use, or raises ValueError
+            naming ``label`` and what is allowed. Its ROS parameter is dynamically typed.
+        allowed: What ``check`` allows, for users (the parameter table, the descriptor).
     """
 
     unit: str
@@ -60,9 +64,13 @@ class ParamSpec:
     low: float | None = None
     high: float | None = None
     choices: tuple[str, ...] | None = None
+    check: Callable[[Any, str], Any] | None = None
+    allowed: str = ''
 
     def range_text(self) -> str:
         """Human-readable allowed range."""
+        if self.allowed:
+            return self.allowed
         if self.choices is not None:
             return 'one of ' + ', '.join(repr(c) for c in self.choices)
         low = '-inf' if self.low is None else f'{self.low:g}'
@@ -72,9 +80,10 @@ class ParamSpec:
 
 def param(default: Any, unit: str, source: str, description: str, *,
           low: float | None = None, high: float | None = None,
-          choices: tuple[str, ...] | None = None) -> Any:
+          choices: tuple[str, ...] | None = None,
+          check: Callable[[Any, str], Any] | None = None, allowed: str = '') -> Any:
     """Declare a dataclass field with its :class:`ParamSpec`."""
-    spec = ParamSpec(unit, source, description, low, high, choices)
+    spec = ParamSpec(unit, source, description, low, high, choices, check, allowed)
     return dataclasses.field(default=default, metadata={'spec': spec})
 
 
@@ -117,6 +126,11 @@ def check_value(name: str, value: Any, kind: Any, spec: ParamSpec) -> Any:
         if not isinstance(value, bool):
             raise ParameterError(f'parameter {name} = {value!r} is not true/false')
         return value
+    elif kind is str and spec.check is not None:
+        try:
+            return spec.check(value, f'parameter {name} = {value!r}')
+        except ValueError as exc:
+            raise ParameterError(str(exc)) from None
     elif kind is str:
         if not isinstance(value, str):
             raise ParameterError(f'parameter {name} = {value!r} is not a string')

@@ -12,7 +12,7 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""Real-time scheduling of a process: SCHED_FIFO for every thread it has (Linux).
+"""Real-time scheduling of a process: SCHED_FIFO and a CPU set for every thread it has (Linux).
 
 The rig's safety path (can_bridge, and the rig emulator standing in for the ECU) must keep
 its 2 ms frames and its watchdogs while other programs load the PC. At the default
@@ -30,12 +30,22 @@ threads included: a command that waits in a normal-priority DDS thread is late t
 started afterwards inherit it from the thread that starts them. The kernel's real-time
 throttling (``kernel.sched_rt_runtime_us``, 95 % by default) bounds what a runaway thread
 can take, and one Python process holds at most one core at a time (the GIL).
+
+A CPU set (``cpu_affinity``, :func:`set_cpu_affinity`) keeps the 1 kHz graph on a core of its
+own, away from the recorder and the rest of the machine, with no rights needed. On a 2-core
+machine the composed graph, pinned to CPU 1 with its recorder on CPU 0, met the issue-10
+delay target where the same run unpinned did not (docs/ros.md, The machine under the graph):
+on one core its threads (the executor's, the middleware's) hand each sample over without
+waking a second core, and the recorder's bursts of bag writing do not preempt it. The same
+as ``taskset -c`` at start-up, but for a process started by launch or ``ros2 run``, whose
+command line the user does not write.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 import os
+import re
 
 #: Highest SCHED_FIFO priority Linux offers.
 MAX_PRIORITY = 99
@@ -86,6 +96,129 @@ def check_realtime_priority(priority: object, label: str | None = None) -> int:
         raise ValueError(f'{label or f"realtime_priority = {priority!r}"}: allowed 0 (the '
                          f'default scheduler) to {MAX_PRIORITY}')
     return priority
+
+
+@dataclass(frozen=True)
+class AffinityResult:
+    """What :func:`set_cpu_affinity` did.
+
+    Attributes:
+        cpus: The CPUs asked for (empty: none asked, nothing done).
+        threads: Threads that got them.
+        error: Why the threads keep the CPUs they had; '' when they do not.
+    """
+
+    cpus: frozenset[int]
+    threads: int
+    error: str = ''
+
+    @property
+    def applied(self) -> bool:
+        """Whether every thread runs on the CPUs asked for."""
+        return bool(self.cpus) and not self.error
+
+    def describe(self) -> str:
+        """Return one log line on the outcome."""
+        if not self.cpus:
+            return 'every CPU the process was started with (cpu_affinity empty)'
+        text = format_cpu_list(self.cpus)
+        if self.error:
+            return f'cpu_affinity {text!r}: {self.error}; running on the CPUs it had'
+        return f'CPUs {text} for {self.threads} threads'
+
+
+def available_cpus() -> frozenset[int]:
+    """Return the CPUs this process may run on (all it sees where the OS cannot say)."""
+    if hasattr(os, 'sched_getaffinity'):
+        return frozenset(os.sched_getaffinity(0))
+    return frozenset(range(os.cpu_count() or 1))
+
+
+def format_cpu_list(cpus: frozenset[int] | set[int]) -> str:
+    """Return ``cpus`` in the kernel's and ``taskset -c``'s list form, e.g. ``0-2,5``."""
+    runs: list[list[int]] = []          # [first, last] of each run of consecutive CPUs
+    for cpu in sorted(cpus):
+        if runs and cpu == runs[-1][1] + 1:
+            runs[-1][1] = cpu
+        else:
+            runs.append([cpu, cpu])
+    parts = [str(a) if a == b else f'{a}-{b}' for a, b in runs]
+    return ','.join(parts)
+
+
+def parse_cpu_list(text: object, label: str | None = None) -> frozenset[int]:
+    """Return the CPUs of ``text`` (``taskset -c`` form: ``1``, ``0,1``, ``0-1``; '': none).
+
+    Args:
+        text: The list asked for; an int is one CPU (``-p cpu_affinity:=1`` and YAML's
+            ``cpu_affinity: 1`` give an integer).
+        label: How the error names it (default ``cpu_affinity = <value>``), e.g. as the
+            launch argument or command-line option it came from.
+
+    Raises:
+        ValueError: not such a list, or a CPU this process may not run on, naming the
+            value and the CPUs allowed.
+    """
+    allowed = available_cpus()
+    name = label or f'cpu_affinity = {text!r}'
+    hint = (f'allowed: CPUs of {format_cpu_list(allowed)} in taskset -c form (e.g. '
+            f"'{max(allowed)}', '{format_cpu_list(allowed)}'), or '' for every CPU")
+    if isinstance(text, int) and not isinstance(text, bool):
+        text = str(text)
+    if not isinstance(text, str):
+        raise ValueError(f'{name}: not a CPU list; {hint}')
+    cpus: set[int] = set()
+    for part in (p.strip() for p in text.split(',')):
+        if not part and not text.strip():
+            continue
+        match = re.fullmatch(r'(\d+)(?:-(\d+))?', part)
+        if match is None or (match[2] is not None and int(match[2]) < int(match[1])):
+            raise ValueError(f'{name}: {part!r} is not a CPU number or range; {hint}')
+        cpus.update(range(int(match[1]), int(match[2] or match[1]) + 1))
+    if not cpus <= allowed:
+        raise ValueError(f'{name}: CPU {format_cpu_list(cpus - allowed)} is not one this '
+                         f'process may run on; {hint}')
+    return frozenset(cpus)
+
+
+def cpu_list_parameter(value: object, label: str) -> str:
+    """Return the ``cpu_affinity`` parameter ``value`` in the list form (``'0-1'``), checked.
+
+    The check of :class:`hydroservo_ros.nodes.options.SpinOptions` ``cpu_affinity``: a CPU
+    number (an int) or a list (a string) in, the string out.
+
+    Raises:
+        ValueError: as :func:`parse_cpu_list`, naming ``label``.
+    """
+    return format_cpu_list(parse_cpu_list(value, label))
+
+
+def set_cpu_affinity(cpus: frozenset[int] | set[int]) -> AffinityResult:
+    """Keep every thread of this process on ``cpus`` (empty: nothing done).
+
+    Threads started afterwards inherit the set from the thread that starts them.
+
+    Args:
+        cpus: CPUs from :func:`parse_cpu_list`.
+
+    Returns:
+        What was done; a refusal (not Linux, a CPU gone offline) is reported, never raised.
+    """
+    cpus = frozenset(cpus)
+    if not cpus:
+        return AffinityResult(cpus, 0)
+    if not hasattr(os, 'sched_setaffinity'):
+        return AffinityResult(cpus, 0, 'this platform has no sched_setaffinity')
+    done = 0
+    for tid in _thread_ids():
+        try:
+            os.sched_setaffinity(tid, cpus)
+        except ProcessLookupError:
+            continue            # the thread ended meanwhile
+        except OSError as exc:
+            return AffinityResult(cpus, done, f'{type(exc).__name__}: {exc.strerror}')
+        done += 1
+    return AffinityResult(cpus, done)
 
 
 def _thread_ids() -> list[int]:

@@ -85,6 +85,10 @@ ARGUMENTS = (
                                'and the controller(s): every thread of their processes (root, '
                                'CAP_SYS_NICE or an rtprio limit, else a warning); 0: the '
                                'default scheduler'),
+    ('cpu_affinity', '', "CPUs (taskset -c form: '1', '0-1') of every thread of plant_sim, "
+                         "the reference(s) and the controller(s); '': every CPU. On 2 cores: "
+                         'cpu_affinity:=1 recorder_cpu_affinity:=0'),
+    ('recorder_cpu_affinity', '', "CPUs of the recorder node's threads; '': every CPU"),
     ('process', 'composed', 'composed: plant_sim, reference(s) and controller(s) in one '
                             'process on one executor (sim_graph; the same nodes and topics) '
                             '| separate: one process per node'),
@@ -136,6 +140,17 @@ def realtime_priority(context) -> int:
         raise RuntimeError(str(exc)) from None
 
 
+def cpu_affinity(context, name: str = 'cpu_affinity') -> str:
+    """Return the CPU list of launch argument ``name``, or raise naming it and what is allowed."""
+    from hydroservo_ros.scheduling import parse_cpu_list
+    text = LaunchConfiguration(name).perform(context).strip()
+    try:
+        parse_cpu_list(text, f'{name}:={text!r}')
+    except ValueError as exc:
+        raise RuntimeError(str(exc)) from None
+    return text
+
+
 def clock_parameters(context, clock_mode: bool = True) -> dict:
     """Return the parameters of ``clock:=lockstep`` (use_sim_time, clock_mode), or none."""
     return graph.clock_parameters(choice(context, 'clock', CLOCKS), clock_mode)
@@ -160,6 +175,8 @@ def recording_actions(context, directory: str) -> list:
     if how == 'node':
         overrides = {'output': bag} if bag else {}
         overrides.update(clock_parameters(context, clock_mode=False))
+        if cpu_affinity(context, 'recorder_cpu_affinity'):
+            overrides['cpu_affinity'] = cpu_affinity(context, 'recorder_cpu_affinity')
         if records_lockstep(context):
             overrides['await_publishers'] = graph.recorder_awaits(
                 choice(context, 'axis', graph.AXIS_CHOICES))
@@ -191,9 +208,9 @@ def spec_nodes(specs) -> list:
 def controller_actions(context, directory: str) -> list:
     """Return the reference(s) and controller(s) alone (rig.launch.py: the bus is the plant)."""
     choices = graph_choices(context)
-    return spec_nodes(graph.with_realtime_priority(graph.controller_specs(
+    return spec_nodes(graph.with_scheduling(graph.controller_specs(
         directory, controller_params=controller_params(context), **choices),
-        realtime_priority(context)))
+        realtime_priority(context), cpu_affinity(context)))
 
 
 def graph_actions(context, directory: str) -> list:
@@ -212,15 +229,17 @@ def graph_actions(context, directory: str) -> list:
         if wait_for:
             arguments.append(f'--lockstep-wait-for={wait_for}')
         arguments.append(f'--realtime-priority={realtime_priority(context)}')
+        if cpu_affinity(context):
+            arguments.append(f'--cpu-affinity={cpu_affinity(context)}')
         if extra:
             arguments.append(f'--controller-params={extra}')
         # No name, no parameters: a node name or a dict given to the process would reach
         # every node in it (global arguments); sim_graph gives each node its own.
         return [Node(package=PACKAGE, executable='sim_graph', output='screen',
                      arguments=arguments)]
-    return spec_nodes(graph.with_realtime_priority(
+    return spec_nodes(graph.with_scheduling(
         graph.sim_specs(directory, controller_params=extra, wait_for=wait_for, **choices),
-        realtime_priority(context)))
+        realtime_priority(context), cpu_affinity(context)))
 
 
 def _setup(context, *args, **kwargs) -> list:

@@ -113,21 +113,22 @@ def check_defaults_match_yaml(cls: type, path: Path, section: str) -> None:
 
 
 def check_qos(topic: str, qos: Any, subscriber: bool = False, recorder: bool = False) -> None:
-    """Check the table's QoS: sensors, references best effort/5; config latched; rest reliable/10.
+    """Check the table's QoS: the 1 kHz topics best effort/5, config latched, diagnostics 10.
 
     A /hydroservo/config subscriber keeps 100 (one latched message per node), a publisher 1.
 
     The documented exception, ``recorder``: the recorder's subscriptions of the 1 kHz topics
     (sensors, references, valve commands) keep ``recorder.RECORDER_DEPTH`` (1 s of samples)
     so that a scheduling gap of the recorder process loses no sample; their reliability and
-    durability are the table's (best effort on sensors and references, as published).
+    durability are the table's (best effort, as published).
     """
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, ReliabilityPolicy
     deep = recorder and subscriber and topic not in (topics.CONFIG, topics.DIAGNOSTICS)
     if deep:
         from hydroservo_ros.nodes.recorder import RECORDER_DEPTH
     assert qos.history == HistoryPolicy.KEEP_LAST, topic
-    if topic in topics.sensor_topics(AXES) or topic in map(topics.reference, AXES):
+    if (topic in topics.sensor_topics(AXES) or topic in map(topics.reference, AXES)
+            or topic in map(topics.valve_cmd, AXES)):
         assert qos.reliability == ReliabilityPolicy.BEST_EFFORT, topic
         assert qos.durability == DurabilityPolicy.VOLATILE, topic
         assert qos.depth == (RECORDER_DEPTH if deep else 5), topic

@@ -227,12 +227,12 @@ def test_write_bag_topics_counts_values_qos(tmp_path):
         assert len(msgs[topic]) == count, topic
         assert conns[topic].msgcount == count
 
-    for topic in [*topics.sensor_topics(AXES), *map(topics.reference, AXES)]:
+    for topic in [*topics.sensor_topics(AXES), *map(topics.reference, AXES),
+                  *map(topics.valve_cmd, AXES)]:
         (qos,) = conns[topic].ext.offered_qos_profiles
         assert qos.reliability == QosReliability.BEST_EFFORT and qos.depth == 5, topic
-    for topic in map(topics.valve_cmd, AXES):
-        (qos,) = conns[topic].ext.offered_qos_profiles
-        assert qos.reliability == QosReliability.RELIABLE and qos.depth == 10
+    (qos,) = conns[topics.DIAGNOSTICS].ext.offered_qos_profiles
+    assert qos.reliability == QosReliability.RELIABLE and qos.depth == 10
     (qos,) = conns[topics.CONFIG].ext.offered_qos_profiles
     assert qos.durability == QosDurability.TRANSIENT_LOCAL
     assert qos.reliability == QosReliability.RELIABLE

@@ -68,6 +68,7 @@ pytest.importorskip('launch_ros', reason='needs launch_ros (../shared/ros2-jazzy
 
 import time  # noqa: E402, I100
 
+from hydroservo_ros.scheduling import available_cpus  # noqa: E402
 from launch_runs import (CATALOG, check_clean_exits, compare_with_lockstep,  # noqa: E402
                          LaunchRun, write_config)
 
@@ -100,9 +101,11 @@ def test_sim_launch_tracks_like_lockstep(ros_package, ros2_cli, processes, tmp_p
     config = write_config(tmp_path / 'config', RATE, REFERENCE_RATE, STALE_TIMEOUT,
                           START_DELAY)
     bag = tmp_path / 'bag'
+    cpus = sorted(available_cpus())      # the graph on the last CPU, the recorder on the first
     run = LaunchRun(processes, 'sim.launch.py', {
         'controller': controller, 'axis': axis, 'profile': 'hold', 'record': 'true',
-        'recorder': 'node', 'bag': str(bag), 'config_dir': str(config)})
+        'recorder': 'node', 'bag': str(bag), 'config_dir': str(config),
+        'cpu_affinity': str(cpus[-1]), 'recorder_cpu_affinity': str(cpus[0])})
     # Printed once the reference and the sensors are fresh; the first start of a process
     # may compile the numba kernels (a minute on a loaded machine).
     run.wait_for('control resumed', timeout=240.0)
@@ -121,6 +124,8 @@ def test_sim_launch_tracks_like_lockstep(ros_package, ros2_cli, processes, tmp_p
     assert output.count('process started with pid') == 2, output[-4000:]
     for node in ('plant_sim', 'reference', f'{controller}_controller'):
         assert f'[{node}]' in output, node
+    assert f'[reference]: scheduling: CPUs {cpus[-1]} for ' in output, output[-4000:]
+    assert f'[recorder]: scheduling: CPUs {cpus[0]} for ' in output, output[-4000:]
 
     cmp = compare_with_lockstep(bag, config, controller, axis, 1.0 / RATE, SINE, restarted)
     print(f'\n{controller} on {axis}: {cmp.summary()}; {timing}')
@@ -314,5 +319,17 @@ def test_sim_launch_refuses_a_bad_realtime_priority(ros_package, ros2_cli, proce
     output = run.output()
     assert code != 0, output[-4000:]
     assert f"realtime_priority:='{value}': allowed 0 (the default scheduler) to 99" in output, \
+        output[-4000:]
+    assert 'process started with pid' not in output, output[-4000:]
+
+
+@pytest.mark.parametrize('name', ['cpu_affinity', 'recorder_cpu_affinity'])
+def test_sim_launch_refuses_a_bad_cpu_affinity(ros_package, ros2_cli, processes, name):
+    """A CPU list this machine cannot run fails the launch in one line naming it."""
+    run = LaunchRun(processes, 'sim.launch.py', {name: '0-x', 'record': 'true'})
+    code = run.proc.proc.wait(timeout=120)
+    output = run.output()
+    assert code != 0, output[-4000:]
+    assert f"{name}:='0-x': '0-x' is not a CPU number or range; allowed: CPUs of" in output, \
         output[-4000:]
     assert 'process started with pid' not in output, output[-4000:]

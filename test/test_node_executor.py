@@ -13,19 +13,23 @@
 # limitations under the License.
 
 
-"""The ``executor`` parameter of every node (events | single) on real rclpy.
+"""The ``executor`` and ``cpu_affinity`` parameters of every node on real rclpy.
 
 The controllers' and the can_bridge's signal tests run with both executors in their own
 modules; here: plant_sim and reference as real processes stopped by SIGINT/SIGTERM, the
 parameter's descriptor, the fallback, and the EventsExecutor limitation the nodes avoid.
 """
 
+import os
+import signal
 import time
 
 from hydroservo_ros import topics
 from hydroservo_ros.nodes import common
 from hydroservo_ros.nodes.options import EXECUTORS
 from hydroservo_ros.nodes.reference import ReferenceNode
+from hydroservo_ros.params import ParameterError
+from hydroservo_ros.scheduling import available_cpus, format_cpu_list
 from node_checks import SIGNAL_CASES, SPUN
 import pytest
 from ros_harness import CONFIG, ros_args
@@ -149,3 +153,65 @@ def test_now_ns_reads_the_node_clock_with_and_without_simulated_time(ros):
         assert now_ns(node) == clock.now().nanoseconds == 0
     finally:
         node.destroy_node()
+
+
+def test_cpu_affinity_parameter_is_read_only_takes_a_cpu_or_a_list_and_names_the_allowed(ros):
+    cpu = max(available_cpus())
+    as_int = ros.start(ReferenceNode, CONFIG / 'reference.yaml', cpu_affinity=cpu)
+    assert as_int.get_parameter('cpu_affinity').value == cpu       # -p cpu_affinity:=1: an int
+    desc = as_int.describe_parameter('cpu_affinity')
+    assert desc.read_only and desc.dynamic_typing
+    assert 'taskset -c form' in desc.additional_constraints
+    result = as_int.set_parameters([as_int.get_parameter('cpu_affinity').__class__(
+        'cpu_affinity', value='')])[0]
+    assert not result.successful
+    with pytest.raises(ParameterError, match=r"parameter cpu_affinity = '0-a': '0-a' is not "
+                                             r'a CPU number or range; allowed: CPUs of'):
+        ros.start(ReferenceNode, CONFIG / 'reference.yaml', cpu_affinity='0-a')
+
+
+@pytest.fixture
+def own_cpus():
+    """Give the test process its CPU set back after the test, whatever the test did."""
+    before = os.sched_getaffinity(0)
+    yield before
+    os.sched_setaffinity(0, before)
+
+
+def test_composed_nodes_that_ask_for_different_cpus_fail_naming_them(ros, own_cpus):
+    """One process, one CPU set: two nodes asking for two is a start-up error (nothing set)."""
+    cpus = sorted(available_cpus())
+    first = ros.start(ReferenceNode, CONFIG / 'reference.yaml', cpu_affinity=cpus[0])
+    second = ros.start(ReferenceNode, CONFIG / 'reference.yaml', cpu_affinity=f"'{cpus[-1]}'",
+                       axis='traction')
+    empty = ros.start(ReferenceNode, CONFIG / 'reference.yaml', axis='traction')
+    before = own_cpus
+    if len(cpus) > 1:
+        with pytest.raises(ParameterError, match='parameter cpu_affinity differs between the '
+                                                 'nodes of one process'):
+            common.apply_cpu_affinity([first, second, empty])
+    assert os.sched_getaffinity(0) == before
+    assert common.apply_cpu_affinity([empty]).cpus == frozenset()     # '' asks for nothing
+    assert os.sched_getaffinity(0) == before
+
+
+@pytest.mark.skipif(len(available_cpus()) < 2, reason='needs two CPUs to pin to one')
+def test_a_node_process_runs_every_thread_on_its_cpu_affinity(ros, processes):
+    from sensor_msgs.msg import JointState
+    cpu = max(available_cpus())
+    proc = processes(['reference', *ros_args(CONFIG / 'reference.yaml', cpu_affinity=cpu,
+                                             start_with_position=False)])
+    refs = ros.collect(topics.reference('compression'), JointState)
+    assert ros.spin_until(lambda: len(refs) > 50, timeout=60.0), proc.output()
+    sets = {frozenset(os.sched_getaffinity(int(tid)))
+            for tid in os.listdir(f'/proc/{proc.pid}/task')}
+    assert sets == {frozenset({cpu})}, sets            # the middleware's threads as well
+    assert f'[reference]: scheduling: CPUs {cpu} for ' in proc.output(), proc.output()
+    check_clean_exit(proc, stop_process(proc, signal.SIGINT), 'events')
+
+
+def test_invalid_cpu_affinity_exits_1_naming_it_and_the_cpus_allowed(processes):
+    proc = processes(['reference', *ros_args(CONFIG / 'reference.yaml', cpu_affinity=100000)])
+    assert proc.proc.wait(timeout=60.0) == 1, proc.output()
+    assert ('parameter cpu_affinity = 100000: CPU 100000 is not one this process may run on; '
+            f'allowed: CPUs of {format_cpu_list(available_cpus())}') in proc.output()

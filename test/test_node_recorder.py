@@ -22,6 +22,7 @@ sample of the 1 kHz closed loop is checked in test_node_sim_loop.py.
 """
 
 import signal
+import sys
 
 from hydroservo_ros import topics
 from hydroservo_ros.experiment.bag import lost_in_transport, read_bag
@@ -227,19 +228,33 @@ def test_unknown_topic_is_refused(processes, tmp_path):
     assert not (tmp_path / 'bag').exists()
 
 
-def test_a_topic_with_publishers_but_no_message_is_reported(ros, tmp_path):
-    """A publisher the recorder cannot hear (here: best effort against its reliable reader)."""
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
-    from sensor_msgs.msg import JointState
+#: A process publishing std_msgs/String on the topic of argv[1] (another type than the table's).
+OTHER_TYPE_PUBLISHER = r"""
+import sys, time
+import rclpy
+from std_msgs.msg import String
+rclpy.init()
+node = rclpy.create_node('other_type_publisher')
+publisher = node.create_publisher(String, sys.argv[1], 10)
+while rclpy.ok():
+    publisher.publish(String(data='0.1'))
+    time.sleep(0.05)
+"""
+
+
+def test_a_topic_with_publishers_but_no_message_is_reported(ros, tmp_path, processes):
+    """A publisher the recorder cannot hear (here: another message type on the topic's name).
+
+    The recorder subscribes to the 1 kHz topics best effort and volatile, which a publisher's
+    QoS always matches; a publisher of another type (in its own process: one participant
+    refuses two types on one topic) is in the graph but never matched by DDS.
+    """
     node = _node(ros, tmp_path, diagnostics_period=0.2)
     arrays = collect_diagnostics(ros)
     topic = topics.valve_cmd(AXIS)
-    deaf = ros.publisher(topic, JointState,
-                         QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
-    assert ros.spin_until(lambda: node.count_publishers(topic) >= 1, timeout=10.0)
-    for _ in range(20):
-        deaf.publish(valve_command(AXIS, 0.1))
-        ros.spin_for(0.05)
+    processes([sys.executable, '-c', OTHER_TYPE_PUBLISHER, topic])
+    assert ros.spin_until(lambda: node.count_publishers(topic) >= 1, timeout=30.0)
+    ros.spin_for(1.0)
 
     def reported():
         return [s for s in node_statuses(arrays, 'recorder')

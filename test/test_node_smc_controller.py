@@ -169,9 +169,13 @@ def test_lockstep_computes_once_per_sample_when_all_its_inputs_are_in(ros, tmp_p
                                Reference(0.21, 0.0))
         assert got[-1] == ((k + 1) * 1_000_000, pytest.approx(expected, rel=1e-12)), k
     assert got[0][1] != 0.0       # from the first complete sample on, as the offline run
-    ros.publish(*inputs(39, 0.2)[3])            # the same sample again: not computed twice
-    ros.spin_for(0.1)
-    assert len(rig.commands()) == before + 40
+    # The same sample again (plant_sim publishes a sample again when its best-effort command
+    # did not arrive): its command again, the same, not computed twice.
+    ros.publish(*inputs(39, 0.2)[3])
+    assert ros.spin_until(lambda: len(rig.commands()) == before + 41, 10.0)
+    assert (rig.command_stamps()[-1], rig.commands()[-1]) == got[-1]
+    assert node._counts['resent'] == 1 and node._counts['computed'] == 40
+    before += 1
     assert node._timing_on is False
     # A neutral that answers no computed sample (here the shutdown's) takes the stamp of the
     # sample the plant waits for, never an answered one: the next sample's, then the newest

@@ -83,3 +83,31 @@ def test_check_within_stroke(kind, offset, amplitude, inside):
     else:
         with pytest.raises(ValueError, match=r'leaves the stroke \[0, 0.4\] m'):
             check_within_stroke(profile, 20.0, 0.4)
+
+
+@pytest.mark.parametrize('profile', [
+    ProfileParams(kind='hold', offset=0.3),
+    ProfileParams(kind='step', amplitude=-0.03, offset=0.25, start_delay=0.5),
+    ProfileParams(kind='sine', amplitude=0.05, offset=0.2, frequency=0.2, start_delay=1.0),
+    ProfileParams(kind='sine', amplitude=0.3, offset=0.2, frequency=0.5, start_delay=0.0),
+    ProfileParams(kind='trapezoid', amplitude=0.1, offset=0.1, ramp_time=1.0, hold_time=2.0,
+                  start_delay=1.0),
+    ProfileParams(kind='trapezoid', amplitude=-0.15, offset=0.1, ramp_time=0.3,
+                  hold_time=0.0, start_delay=0.2),
+    ProfileParams(kind='excite', excite_duration=3.0),
+], ids=lambda p: p.kind)
+def test_one_time_evaluation_equals_the_vectorized_one(profile):
+    """evaluate_at (the reference node's, scalar math) against evaluate (numpy) on 12 s."""
+    from hydroservo_ros.experiment.profiles import evaluate_at
+    pos, vel = evaluate(profile, T, 0.4)
+    one = np.array([evaluate_at(profile, float(t), 0.4) for t in T[::7]])
+    assert_allclose(one[:, 0], pos[::7], rtol=0.0, atol=1e-15)
+    assert_allclose(one[:, 1], vel[::7], rtol=0.0, atol=1e-14)
+    assert len(set(one[:, 0])) >= {'hold': 1, 'step': 2}.get(profile.kind, 100)  # it moves
+    assert all(type(v) is float for v in evaluate_at(profile, 2.5, 0.4))
+
+
+def test_one_time_evaluation_refuses_an_unknown_kind():
+    from hydroservo_ros.experiment.profiles import evaluate_at
+    with pytest.raises(ValueError, match='unknown profile kind'):
+        evaluate_at(ProfileParams(kind='zigzag'), 1.0, 0.4)

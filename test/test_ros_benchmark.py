@@ -15,8 +15,12 @@
 """``bench --ros``: its bag analysis on a lockstep bag, and one short run on real ROS."""
 
 import json
+import os
+from pathlib import Path
+import signal
 import subprocess
 import sys
+import time
 
 from hydroservo_ros.control.registry import make_controller
 from hydroservo_ros.experiment.bag import write_bag
@@ -24,6 +28,7 @@ from hydroservo_ros.experiment.profiles import ProfileParams
 from hydroservo_ros.experiment.ros_benchmark import analyze
 from hydroservo_ros.experiment.runner import run_experiment
 from hydroservo_ros.model.parameters import load_bench
+from hydroservo_ros.scheduling import available_cpus
 import pytest
 
 pytestmark = pytest.mark.slow
@@ -51,14 +56,20 @@ def test_analysis_of_a_lockstep_bag_sees_a_perfect_loop(tmp_path):
     assert figures['plant_sim']['achieved_rate_hz_median'] is None   # not a plant_sim bag
 
 
-def test_bench_ros_runs_the_graph_and_prints_its_figures():
+def test_bench_ros_runs_the_graph_and_prints_its_figures(tmp_path):
     pytest.importorskip('rclpy')
+    cpus = sorted(available_cpus())      # the graph on the last CPU, the recorder on the first
     result = subprocess.run(
         [sys.executable, '-m', 'hydroservo_ros', 'bench', '--ros', '--duration', '3',
-         '--executors', 'events'], capture_output=True, text=True, timeout=300)
+         '--executors', 'events', '--cpu-affinity', str(cpus[-1]), '--recorder-cpu-affinity',
+         str(cpus[0]), '--keep', str(tmp_path)], capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stderr[-3000:]
     out = json.loads(result.stdout)
     run, lockstep = out['runs']
+    assert (run['cpu_affinity'], run['recorder_cpu_affinity']) == (str(cpus[-1]), str(cpus[0]))
+    for name, cpu in (('plant_sim', cpus[-1]), ('recorder', cpus[0])):
+        log = (tmp_path / 'events' / f'{name}.log').read_text()
+        assert f'[{name}]: scheduling: CPUs {cpu} for ' in log, log[-2000:]
     assert (run['clock'], lockstep['clock']) == ('realtime', 'lockstep')
     # Lockstep: the bag equals the offline run; duration + 1 s simulated, every sample.
     assert lockstep['exit_codes'] == dict.fromkeys(lockstep['exit_codes'], 0)
@@ -85,6 +96,53 @@ def test_bench_ros_runs_the_graph_and_prints_its_figures():
     assert tracking['controller'] == 'smc_ff_sigmoid'
     assert 1.0 < tracking['lockstep_max_abs_error_mm'] < 10.0
     assert tracking['max_abs_error_mm'] > 0.0
+
+
+def test_bench_ros_stopped_by_sigterm_stops_the_graph_it_started(tmp_path):
+    """The graph's processes are in sessions of their own: a SIGTERM of the bench stops them."""
+    pytest.importorskip('rclpy')
+    bench = subprocess.Popen(
+        [sys.executable, '-m', 'hydroservo_ros', 'bench', '--ros', '--duration', '60',
+         '--executors', 'events', '--clocks', 'realtime', '--machine-probe', '0',
+         '--keep', str(tmp_path)], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+
+    def graph_pids():
+        pids = []
+        for pid in filter(str.isdigit, os.listdir('/proc')):
+            try:
+                cmdline = Path(f'/proc/{pid}/cmdline').read_bytes()
+            except OSError:
+                continue
+            if str(tmp_path).encode() in cmdline and int(pid) != bench.pid:
+                pids.append(int(pid))
+        return pids
+    try:
+        end = time.monotonic() + 120.0
+        log = tmp_path / 'events' / 'reference.log'
+        while not (log.exists() and 'profile time starts' in log.read_text()):
+            assert bench.poll() is None and time.monotonic() < end, bench.stderr.read()[-3000:]
+            time.sleep(0.2)
+        assert graph_pids(), 'the graph runs'
+        bench.send_signal(signal.SIGTERM)
+        assert bench.wait(timeout=120) == 128 + signal.SIGTERM
+        assert graph_pids() == []
+        assert 'shutdown: neutral published' in (tmp_path / 'events' /
+                                                 'smc_controller.log').read_text()
+    finally:
+        if bench.poll() is None:
+            bench.kill()
+        for pid in graph_pids():
+            os.kill(pid, signal.SIGKILL)
+
+
+@pytest.mark.parametrize('option', ['--cpu-affinity', '--recorder-cpu-affinity'])
+def test_bench_ros_refuses_a_bad_cpu_list(option):
+    result = subprocess.run(
+        [sys.executable, '-m', 'hydroservo_ros', 'bench', '--ros', option, '0-x'],
+        capture_output=True, text=True, timeout=120)
+    assert result.returncode == 2, result.stderr[-3000:]
+    assert f"{option} '0-x': '0-x' is not a CPU number or range; allowed: CPUs of" in \
+        result.stderr
 
 
 def test_bench_ros_refuses_a_bad_realtime_priority():

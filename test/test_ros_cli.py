@@ -508,13 +508,14 @@ def topic_endpoints(topic: str, want: dict[str, set[str]]) -> tuple[bool, str]:
 def check_topic_qos(topic: str, text: str) -> None:
     """Check the type and QoS of every endpoint of ``ros2 topic info -v`` (README).
 
-    Sensor topics and references: best effort, volatile on both ends; valve commands,
+    Sensor topics, references and valve commands: best effort, volatile on both ends;
     /diagnostics: reliable, volatile. DDS discovery does not carry the history depth (shown
     as UNKNOWN); the in-process node tests check the depth on the endpoints themselves.
     """
     msg_type, endpoints = parse_topic_info(text)
     assert msg_type == topics.all_topics(AXES)[topic], (topic, text)
-    sensor = topic in topics.sensor_topics(AXES) or topic in map(topics.reference, AXES)
+    sensor = (topic in topics.sensor_topics(AXES) or topic in map(topics.reference, AXES)
+              or topic in map(topics.valve_cmd, AXES))
     for endpoint in endpoints:
         where = (topic, endpoint['Node name'], endpoint['Endpoint type'])
         assert endpoint['Topic type'] == msg_type, where

@@ -12,10 +12,10 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""SCHED_FIFO for every thread of a process (hydroservo_ros.scheduling).
+"""SCHED_FIFO and a CPU set for every thread of a process (hydroservo_ros.scheduling).
 
-The policy is only ever changed in a child process: the test process itself must stay at
-the default scheduler.
+The policy and the CPU set are only ever changed in a child process: the test process itself
+must stay at the default scheduler, on every CPU.
 """
 
 import json
@@ -24,7 +24,9 @@ from pathlib import Path
 import subprocess
 import sys
 
-from hydroservo_ros.scheduling import SchedulingResult, set_realtime_priority
+from hydroservo_ros.scheduling import (AffinityResult, available_cpus, cpu_list_parameter,
+                                       format_cpu_list, parse_cpu_list, SchedulingResult,
+                                       set_realtime_priority)
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -94,3 +96,95 @@ def test_the_outcome_says_what_was_done():
     refused = SchedulingResult(50, 0, 'PermissionError: Operation not permitted')
     assert not refused.applied
     assert 'default scheduler' in refused.describe() and 'rtprio' in refused.describe()
+
+
+#: A child with one thread started before the change and one after; prints every thread's
+#: CPU set and what the call returned.
+AFFINITY_CHILD = r"""
+import json, os, sys, threading
+from hydroservo_ros.scheduling import parse_cpu_list, set_cpu_affinity
+started = threading.Event(); done = threading.Event()
+before = threading.Thread(target=lambda: (started.set(), done.wait()), daemon=True)
+before.start(); started.wait()
+result = set_cpu_affinity(parse_cpu_list(sys.argv[1]))
+seen = {}
+def look():
+    seen['after'] = sorted(os.sched_getaffinity(0))
+after = threading.Thread(target=look); after.start(); after.join()
+for tid in os.listdir('/proc/self/task'):
+    try:
+        seen[tid] = sorted(os.sched_getaffinity(int(tid)))
+    except ProcessLookupError:
+        pass
+done.set(); before.join()
+print(json.dumps({'cpus': sorted(result.cpus), 'threads': result.threads,
+                  'error': result.error, 'sets': sorted({tuple(v) for v in seen.values()}),
+                  'n': len(seen)}))
+"""
+
+
+def _affinity_child(cpus: str) -> dict:
+    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get('PYTHONPATH', ''))
+    out = subprocess.run([sys.executable, '-c', AFFINITY_CHILD, cpus], env=env, text=True,
+                         capture_output=True, timeout=60, check=True)
+    return json.loads(out.stdout)
+
+
+@pytest.mark.skipif(not hasattr(os, 'sched_setaffinity'), reason='Linux affinity calls')
+def test_every_thread_gets_the_cpu_set():
+    """Threads before and after the call (and the main one): all on the CPU asked for."""
+    cpu = max(os.sched_getaffinity(0))
+    got = _affinity_child(str(cpu))
+    assert got['error'] == '' and got['cpus'] == [cpu], got
+    assert got['threads'] >= 2 and got['n'] >= 3, got
+    assert got['sets'] == [[cpu]], got
+
+
+@pytest.mark.skipif(not hasattr(os, 'sched_setaffinity'), reason='Linux affinity calls')
+def test_an_empty_cpu_list_changes_nothing():
+    got = _affinity_child('')
+    assert (got['cpus'], got['threads'], got['error']) == ([], 0, '')
+    assert got['sets'] == [sorted(os.sched_getaffinity(0))], got
+
+
+@pytest.mark.parametrize('text, cpus', [
+    ('', set()), ('0', {0}), (0, {0}), ('0,0', {0}), (' 0 ', {0}), ('0-0', {0})])
+def test_cpu_lists_in_taskset_form(text, cpus):
+    assert parse_cpu_list(text) == frozenset(cpus)
+
+
+@pytest.mark.skipif(len(available_cpus()) < 2, reason='needs two CPUs')
+def test_cpu_ranges_and_lists_of_two_cpus():
+    first, second = sorted(available_cpus())[:2]
+    assert parse_cpu_list(f'{first},{second}') == {first, second}
+    if second == first + 1:
+        assert parse_cpu_list(f'{first}-{second}') == {first, second}
+        assert cpu_list_parameter(f'{second},{first}', 'x') == f'{first}-{second}'
+
+
+@pytest.mark.parametrize('cpus, text', [
+    (set(), ''), ({3}, '3'), ({0, 1, 2, 5, 7, 8}, '0-2,5,7-8'), ({4, 6}, '4,6')])
+def test_cpu_lists_are_written_as_the_kernel_writes_them(cpus, text):
+    assert format_cpu_list(cpus) == text
+
+
+@pytest.mark.parametrize('bad, reason', [
+    ('a', "'a' is not a CPU number or range"), ('1-0', "'1-0' is not a CPU number or range"),
+    ('0,,0', "'' is not a CPU number or range"), ('-1', "'-1' is not a CPU number or range"),
+    (1.0, 'not a CPU list'), (True, 'not a CPU list'), ('100000', 'CPU 100000 is not one'),
+    (100000, 'CPU 100000 is not one')])
+def test_a_bad_cpu_list_is_an_error_naming_it_and_the_cpus_allowed(bad, reason):
+    with pytest.raises(ValueError) as info:
+        parse_cpu_list(bad, f'cpu_affinity:={bad!r}')
+    text = str(info.value)
+    assert text.startswith(f'cpu_affinity:={bad!r}: ') and reason in text, text
+    assert f'allowed: CPUs of {format_cpu_list(available_cpus())} in taskset -c' in text
+
+
+def test_the_affinity_outcome_says_what_was_done():
+    assert not AffinityResult(frozenset(), 0).applied
+    assert 'every CPU' in AffinityResult(frozenset(), 0).describe()
+    assert AffinityResult(frozenset({1}), 9).applied
+    assert AffinityResult(frozenset({0, 1}), 9).describe() == 'CPUs 0-1 for 9 threads'
+    refused = AffinityResult(frozenset({1}), 0, 'OSError: Invalid argument')
+    assert not refused.applied and 'running on the CPUs it had' in refused.describe()

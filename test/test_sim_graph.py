@@ -41,6 +41,7 @@ import time
 
 from hydroservo_ros import graph, topics
 from hydroservo_ros.nodes.options import EXECUTORS
+from hydroservo_ros.scheduling import available_cpus
 from node_checks import SPUN
 import pytest
 from ros_harness import CONFIG
@@ -54,6 +55,8 @@ NS = 1_000_000_000
 AXES = ('compression', 'traction')
 #: SCHED_FIFO priority the first run of the signal test asks for.
 PRIORITY = 30
+#: The CPU the first composed graph is pinned to.
+PINNED = max(available_cpus())
 
 
 def sim_graph(processes, *args):
@@ -124,8 +127,10 @@ def test_composed_graph_publishes_the_graph_and_stops_with_neutral_commands(proc
     runs = []
     try:
         for index, (domain, (executor, signum)) in enumerate(zip(domains, CASES)):
-            # The first asks for SCHED_FIFO (--realtime-priority, every node's parameter).
-            extra = ('--realtime-priority', str(PRIORITY)) if index == 0 else ()
+            # The first asks for SCHED_FIFO and one CPU (--realtime-priority, --cpu-affinity:
+            # every node's parameter).
+            extra = (('--realtime-priority', str(PRIORITY), '--cpu-affinity', str(PINNED))
+                     if index == 0 else ())
             runs.append(Run(processes, domain, slow_config, executor, signum, *extra))
         assert spin_all(runs, lambda: all(r.commanding() for r in runs), 120.0), \
             [(r, r.proc.output()[-2000:]) for r in runs if not r.commanding()]
@@ -167,9 +172,12 @@ def test_composed_graph_publishes_the_graph_and_stops_with_neutral_commands(proc
 
 
 def _check_scheduling(pid, out):
-    """Every thread of ``pid`` under SCHED_FIFO at PRIORITY, as logged; or the refusal."""
-    policies = {(os.sched_getscheduler(int(tid)), os.sched_getparam(int(tid)).sched_priority)
-                for tid in os.listdir(f'/proc/{pid}/task')}
+    """Every thread of ``pid`` on CPU PINNED and under SCHED_FIFO at PRIORITY (or refused)."""
+    tids = [int(tid) for tid in os.listdir(f'/proc/{pid}/task')]
+    assert {frozenset(os.sched_getaffinity(tid)) for tid in tids} == {frozenset({PINNED})}
+    assert f'scheduling: CPUs {PINNED} for ' in out, out
+    policies = {(os.sched_getscheduler(tid), os.sched_getparam(tid).sched_priority)
+                for tid in tids}
     if f'realtime_priority {PRIORITY}: ' in out:      # no right to ask: logged, unchanged
         assert policies == {(os.SCHED_OTHER, 0)}, (policies, out)
     else:
@@ -192,7 +200,9 @@ def test_a_bad_parameter_of_one_node_fails_the_start_in_one_line(processes, tmp_
 @pytest.mark.parametrize('option, message', [
     (('--axis', 'sideways'), "invalid choice: 'sideways'"),
     (('--realtime-priority', '100'), 'realtime_priority = 100: allowed 0 (the default '
-                                     'scheduler) to 99')])
+                                     'scheduler) to 99'),
+    (('--cpu-affinity', '0-x'), "cpu_affinity = '0-x': '0-x' is not a CPU number or range; "
+                                'allowed: CPUs of')])
 def test_a_bad_option_is_exit_code_2_naming_it(processes, option, message):
     proc = sim_graph(processes, *option)
     assert proc.proc.wait(timeout=60) == 2, proc.output()

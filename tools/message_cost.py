@@ -25,7 +25,10 @@ sensor topics (:func:`hydroservo_ros.nodes.common.sensor_outputs`), in these cas
   SerializedSensor`, ``publish(bytes)``), what plant_sim does;
 - ``bytes + k subscriptions``: the same, with k of the topics also subscribed to in the
   process (a callback that does nothing): what each subscription of a 1 kHz topic costs,
-  its take, deserialization and callback.
+  its take, deserialization and callback;
+- ``bytes + k decoded``: the same subscriptions taken serialized and read by rosbags
+  (:meth:`~hydroservo_ros.nodes.common.BenchNode.create_decoded_subscription`), what the
+  controllers and plant_sim do.
 
 Each case prints the process's CPU (user + system over the window, 100 = one core) and the
 timer's achieved rate. Private DDS graph (random domain, shared memory). Other load on the
@@ -44,7 +47,8 @@ os.environ.setdefault('FASTDDS_BUILTIN_TRANSPORTS', 'SHM')
 os.environ.setdefault('ROS_DOMAIN_ID', str(random.SystemRandom().randint(101, 232)))
 
 
-def measure(seconds: float, serialized: bool, subscriptions: int) -> tuple[float, float]:
+def measure(seconds: float, serialized: bool, subscriptions: int,
+            decoded: bool = False) -> tuple[float, float]:
     """Run one case; return (CPU % of one core, timer rate [Hz])."""
     import rclpy
     from rclpy.experimental import EventsExecutor
@@ -54,12 +58,14 @@ def measure(seconds: float, serialized: bool, subscriptions: int) -> tuple[float
                                              SerializedSensor)
     context = rclpy.Context()
     rclpy.init(context=context)
-    node = rclpy.create_node('message_cost', context=context)
+    from hydroservo_ros.nodes.common import BenchNode
+    node = BenchNode('message_cost', context=context)
     outputs = sensor_outputs()
     pubs = [(node.create_publisher(t, topic, SENSOR_QOS), msg, kind,
              SerializedSensor(msg, kind, axis)) for t, topic, axis, kind, msg in outputs]
+    subscribe = node.create_decoded_subscription if decoded else node.create_subscription
     for t, topic, _, _, _ in outputs[:subscriptions]:
-        node.create_subscription(t, topic, lambda msg: None, SENSOR_QOS)
+        subscribe(t, topic, lambda msg: None, SENSOR_QOS)
     measurement = AxisMeasurement(0.0, 0.2, 4.8e6, 5.3e6, 1.01e7, 2.7e3)
     ticks = [0]
 
@@ -97,10 +103,11 @@ def main() -> None:
     parser.add_argument('--seconds', type=float, default=8.0, help='window per case [s]')
     args = parser.parse_args()
     print(f'load average before: {os.getloadavg()[0]:.2f}')
-    cases = [('messages', False, 0), ('bytes', True, 0)] + [
-        (f'bytes + {k} subscriptions', True, k) for k in (3, 6, 9)]
-    for name, serialized, k in cases:
-        cpu, rate = measure(args.seconds, serialized, k)
+    cases = [('messages', False, 0, False), ('bytes', True, 0, False)] + [
+        (f'bytes + {k} subscriptions', True, k, False) for k in (3, 6, 9)] + [
+        (f'bytes + {k} decoded', True, k, True) for k in (3, 6, 9)]
+    for name, serialized, k, decoded in cases:
+        cpu, rate = measure(args.seconds, serialized, k, decoded)
         print(f'{name:26s} CPU {cpu:5.1f} % of a core, timer {rate:6.1f} Hz')
     print(f'load average after: {os.getloadavg()[0]:.2f}')
 

@@ -88,7 +88,7 @@ def node_table(node: str, files: str, classes: tuple, read_only: tuple[str, ...]
                 allowed = allowed[:-len(unit) - 1]
             if kind is bool:
                 allowed = 'true, false'
-            elif kind is str and spec.choices is None:
+            elif kind is str and spec.choices is None and not spec.allowed:
                 allowed = 'any string'
             runtime = 'no (read-only)' if _read_only(name, read_only) else 'yes'
             text = spec.description.replace('|', '\\|')

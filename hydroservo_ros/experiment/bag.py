@@ -20,8 +20,8 @@ offset), so ``ros2 bag play`` replays a simulated run exactly as the rig would h
 it:
 
 * per axis and per tick: position, both chamber pressures, load cell (sensor-data QoS: best
-  effort, keep last 5) and reference (the same QoS, as the nodes publish it), valve command
-  (reliable, keep last 10);
+  effort, keep last 5), reference and valve command (the same QoS, as the nodes publish
+  them);
 * /pump/pressure once per tick, from the first axis' measurement;
 * /diagnostics at 1 Hz: one status per axis, ERROR 'controller fault' when the fault flag was
   set during the second just ended, else OK;
@@ -101,12 +101,12 @@ def _qos(reliable: bool, depth: int, transient_local: bool = False) -> Any:
 
 
 def sensor_qos() -> Any:
-    """Return the rosbags Qos of the sensor topics and references: best effort, depth 5."""
+    """Return the rosbags Qos of the sensors, references and valve commands (best effort, 5)."""
     return _qos(reliable=False, depth=5)
 
 
-def command_qos() -> Any:
-    """Return the rosbags Qos of valve commands and diagnostics: reliable, depth 10."""
+def diagnostics_qos() -> Any:
+    """Return the rosbags Qos of /diagnostics: reliable, depth 10."""
     return _qos(reliable=True, depth=10)
 
 
@@ -346,35 +346,48 @@ def _float64_template(ts: Any, types: messages.MessageTypes) -> _CdrTemplate:
                         {'data': '<f8'})
 
 
-def sensor_layout(kind: str, axis: str) -> tuple[bytes, dict[str, int]]:
-    """Return one sensor topic's CDR message with zero fields, and its fields' byte offsets.
+#: Message kinds of :func:`message_layout` besides the sensors: the valve command and the
+#: reference.
+COMMAND, REFERENCE = 'command', 'reference'
+
+
+def message_layout(kind: str, axis: str) -> tuple[bytes, dict[str, int]]:
+    """Return one bench topic's CDR message with zero fields, and its fields' byte offsets.
 
     The layout the bags are written with (rosbags' serialization, :class:`_CdrTemplate`), for
-    plant_sim's publishing of serialized messages
-    (:class:`hydroservo_ros.nodes.common.SerializedSensor`).
+    the nodes' publishing of serialized messages
+    (:class:`hydroservo_ros.nodes.common.SerializedMessage`).
 
     Args:
-        kind: 'position' (/<axis>/position), 'p1', 'p2' (the chamber pressures), 'pump'
-            (/pump/pressure) or 'force' (/<axis>/load_cell).
+        kind: A sensor: 'position' (/<axis>/position), 'p1', 'p2' (the chamber pressures),
+            'pump' (/pump/pressure) or 'force' (/<axis>/load_cell); or :data:`COMMAND`
+            (/<axis>/valve_cmd) or :data:`REFERENCE` (/<axis>/reference).
         axis: The axis of the topic ('pump': ignored).
 
     Returns:
         The bytes, and the offsets of 'sec', 'nanosec' (the header stamp, int32 and uint32)
-        and 'value' (the float64 measurement), little-endian.
+        and of the float64 fields, little-endian: 'value' (a sensor's measurement, the
+        command's effort, the reference's position) and, of the reference, 'velocity'.
     """
     from rosbags.typesys import Stores, get_typestore
     ts = get_typestore(Stores.ROS2_JAZZY)
     types = messages.MessageTypes.from_typestore(ts)
     frames = {'p1': frame_pressure_bottom(axis), 'p2': frame_pressure_rod(axis),
               'pump': FRAME_PUMP}
-    if kind == 'position':
-        template, value = _joint_state_template(ts, types, [axis], '', False), 'position'
+    keys = {'sec': 'sec', 'nanosec': 'nanosec'}
+    if kind in ('position', REFERENCE):
+        template = _joint_state_template(ts, types, [axis], '', kind == REFERENCE)
+        keys['value'] = 'position'
+        if kind == REFERENCE:
+            keys['velocity'] = 'velocity'
+    elif kind == COMMAND:
+        template, keys['value'] = _command_template(ts, types, [axis], ''), 'effort'
     elif kind == 'force':
-        template, value = _wrench_template(ts, types, frame_load_cell(axis)), 'fz'
+        template, keys['value'] = _wrench_template(ts, types, frame_load_cell(axis)), 'fz'
     else:
-        template, value = _fluid_pressure_template(ts, types, frames[kind]), 'pressure'
-    offsets = {name: template.fields[key][0]
-               for name, key in (('sec', 'sec'), ('nanosec', 'nanosec'), ('value', value))}
+        template = _fluid_pressure_template(ts, types, frames[kind])
+        keys['value'] = 'pressure'
+    offsets = {name: template.fields[key][0] for name, key in keys.items()}
     return template.template.tobytes(), offsets
 
 
@@ -418,7 +431,7 @@ def _axis_streams(ts: Any, types: messages.MessageTypes, rec: AxisRecord) -> lis
                     {**stamp, 'position': rec.reference_position,
                      'velocity': rec.reference_velocity})),
         # The command answering sample k carries that sample's stamp (topics.VALVE_COMMAND).
-        _Stream(topics.valve_cmd(axis), topics.VALVE_COMMAND, command_qos(), t_ns,
+        _Stream(topics.valve_cmd(axis), topics.VALVE_COMMAND, sensor_qos(), t_ns,
                 _command_template(ts, types, [axis], '').serialize(
                     {**stamp, 'effort': rec.command})),
     ]
@@ -453,7 +466,7 @@ def _diagnostics_stream(ts: Any, types: messages.MessageTypes, record: RunRecord
         data.append(ts.serialize_cdr(
             types.diagnostic_array((stamp_ns // _NS, stamp_ns % _NS), statuses),
             topics.DIAGNOSTIC_ARRAY))
-    return _Stream(topics.DIAGNOSTICS, topics.DIAGNOSTIC_ARRAY, command_qos(),
+    return _Stream(topics.DIAGNOSTICS, topics.DIAGNOSTIC_ARRAY, diagnostics_qos(),
                    np.asarray(stamps, dtype=np.int64), data)
 
 

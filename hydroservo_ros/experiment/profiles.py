@@ -34,6 +34,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import functools
+import math
 
 from hydroservo_ros.params import param
 import numpy as np
@@ -107,6 +108,46 @@ def evaluate(profile: ProfileParams, t: np.ndarray | float,
     pos, vel = unclamped(profile, t)
     clamped = (pos < 0.0) | (pos > stroke)
     return np.clip(pos, 0.0, stroke), np.where(clamped, 0.0, vel)
+
+
+def evaluate_at(profile: ProfileParams, t: float, stroke: float) -> tuple[float, float]:
+    """Return :func:`evaluate` at one time ``t`` [s]: position [m] and velocity [m/s] floats.
+
+    The real-time reference node evaluates its profile once a sample (1 kHz); numpy's
+    per-call overhead made :func:`evaluate` take 22 us for one time, this scalar arithmetic
+    takes 1-2 us (issue 10). The same formulas (Python's ``math`` for numpy's ufuncs: the
+    results may differ in the last bit); the excite profile goes through :func:`evaluate`.
+    """
+    kind = profile.kind
+    if kind not in PROFILE_KINDS:
+        raise ValueError(f'unknown profile kind {kind!r}; allowed: {PROFILE_KINDS}')
+    if kind == 'excite':
+        pos, vel = evaluate(profile, t, stroke)
+        return float(pos), float(vel)
+    tau = t - profile.start_delay
+    on = tau >= 0.0
+    a, x0 = profile.amplitude, profile.offset
+    if kind == 'hold' or not on:
+        pos, vel = x0, 0.0
+    elif kind == 'step':
+        pos, vel = x0 + a, 0.0
+    elif kind == 'sine':
+        w = 2.0 * math.pi * profile.frequency
+        pos, vel = x0 + a * math.sin(w * tau), a * w * math.cos(w * tau)
+    elif kind == 'trapezoid':
+        r, h = profile.ramp_time, profile.hold_time
+        phase = tau % (2.0 * (r + h))
+        if phase < r:
+            pos, vel = x0 + a * (phase / r), a / r
+        elif phase < r + h:
+            pos, vel = x0 + a * 1.0, 0.0
+        elif phase < 2.0 * r + h:
+            pos, vel = x0 + a * (1.0 - (phase - r - h) / r), -a / r
+        else:
+            pos, vel = x0 + a * 0.0, 0.0
+    if pos < 0.0 or pos > stroke:
+        return min(max(pos, 0.0), stroke), 0.0
+    return pos, vel
 
 
 def unclamped(profile: ProfileParams, t: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:

@@ -107,6 +107,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              'real-time runs (the recorder and lockstep runs: the default '
                              'scheduler); needs root, CAP_SYS_NICE or an rtprio limit '
                              '(default: 0, the default scheduler)')
+    parser.add_argument('--cpu-affinity', default='', metavar='CPUS',
+                        help="--ros: CPUs of the graph's processes (every thread; taskset -c "
+                             "form, e.g. 1), their cpu_affinity parameter; '': every CPU "
+                             '(default: %(default)r)')
+    parser.add_argument('--recorder-cpu-affinity', default='', metavar='CPUS',
+                        help="--ros: CPUs of the recorder's threads, e.g. 0; '': every CPU "
+                             '(default: %(default)r)')
     parser.add_argument('--executors', default='events,single',
                         help='--ros: executors to run, comma separated, from events and '
                              'single (default: %(default)s)')
@@ -208,7 +215,8 @@ def _wait_for(proc: Process, text: str, timeout: float) -> None:
 
 
 def composed_argv(config: Path, controller: str, executor: str,
-                  extra_params: Path | None = None, priority: int = 0) -> list[str]:
+                  extra_params: Path | None = None, priority: int = 0,
+                  cpu_affinity: str = '') -> list[str]:
     """Return the sim_graph command of the graph ``run_graph`` runs as separate processes.
 
     The same files and choices: the controller's variant and the reference's profile as its
@@ -223,7 +231,7 @@ def composed_argv(config: Path, controller: str, executor: str,
     argv = [sys.executable, '-m', 'hydroservo_ros.nodes.sim_graph', '--controller', controller,
             '--axis', 'compression', '--profile', str(profile.get('kind', 'sine')),
             '--config-dir', str(config), '--executor', executor,
-            '--realtime-priority', str(priority)]
+            '--realtime-priority', str(priority), '--cpu-affinity', cpu_affinity]
     if 'variant' in law:
         argv += ['--variant', str(law['variant'])]
     if extra_params is None:
@@ -233,7 +241,8 @@ def composed_argv(config: Path, controller: str, executor: str,
 
 def run_graph(config: Path, controller: str, executor: str, duration: float,
               work: Path, lockstep: bool = False, process: str = 'separate',
-              priority: int = 0) -> dict[str, Any]:
+              priority: int = 0, cpu_affinity: str = '',
+              recorder_cpu_affinity: str = '') -> dict[str, Any]:
     """Run the graph once; return the bag path, CPU per process and the exit codes.
 
     With ``lockstep`` every node runs with use_sim_time and ``clock_mode: lockstep``; the run
@@ -241,7 +250,9 @@ def run_graph(config: Path, controller: str, executor: str, duration: float,
     ``lockstep_end_time``), and its log line gives the speed. With ``process='composed'``
     plant_sim, the controller and the reference are one process, ``sim_graph``
     (:func:`composed_argv`). ``priority``: the graph's nodes' ``realtime_priority``
-    (SCHED_FIFO; the recorder keeps the default scheduler).
+    (SCHED_FIFO; the recorder keeps the default scheduler). ``cpu_affinity`` and
+    ``recorder_cpu_affinity``: the ``cpu_affinity`` parameter of the graph's nodes and of
+    the recorder ('': every CPU).
     """
     env = _env()
     work.mkdir(parents=True, exist_ok=True)
@@ -258,6 +269,9 @@ def run_graph(config: Path, controller: str, executor: str, duration: float,
         args += ['-p', f'executor:={executor}', *extra]
         if priority and name != 'recorder':
             args += ['-p', f'realtime_priority:={priority}']
+        cpus = recorder_cpu_affinity if name == 'recorder' else cpu_affinity
+        if cpus:
+            args += ['-p', f'cpu_affinity:={cpus}']
         if lockstep:
             args += ['-p', 'use_sim_time:=true']
             if name == 'recorder':
@@ -280,7 +294,8 @@ def run_graph(config: Path, controller: str, executor: str, duration: float,
                 extra.write_text(f'plant_sim:\n  ros__parameters:\n    lockstep_end_time: '
                                  f'{end_time!r}\n    lockstep_wait_for: recorder\n')
             procs['sim_graph'] = Process('sim_graph', composed_argv(
-                config, controller, executor, extra, priority), work / 'sim_graph.log', env)
+                config, controller, executor, extra, priority, cpu_affinity),
+                work / 'sim_graph.log', env)
             plant = controller_proc = reference = procs['sim_graph']
         else:
             plant = procs['plant_sim'] = start('plant_sim')
@@ -527,10 +542,13 @@ def _cases(args: argparse.Namespace) -> list[tuple[str, str, bool]]:
             raise RuntimeError(f'{option}: unknown {", ".join(bad)} (allowed: '
                                f'{", ".join(allowed)})')
         return values
-    from hydroservo_ros.scheduling import check_realtime_priority
+    from hydroservo_ros.scheduling import check_realtime_priority, parse_cpu_list
     try:
         check_realtime_priority(args.realtime_priority,
                                 f'--realtime-priority {args.realtime_priority}')
+        for option in ('cpu_affinity', 'recorder_cpu_affinity'):
+            value = getattr(args, option, '')
+            parse_cpu_list(value, f'--{option.replace("_", "-")} {value!r}')
     except ValueError as exc:
         raise RuntimeError(str(exc)) from None
     clocks = listed(args.clocks, '--clocks', ('realtime', 'lockstep'))
@@ -569,10 +587,13 @@ def ros_benchmark(args: argparse.Namespace) -> dict[str, Any]:
             load = os.getloadavg()
             priority = 0 if lockstep else args.realtime_priority
             times = machine.cpu_times()
+            cpus = {'cpu_affinity': getattr(args, 'cpu_affinity', ''),
+                    'recorder_cpu_affinity': getattr(args, 'recorder_cpu_affinity', '')}
             run = run_graph(config, args.node_controller, executor, args.duration, work,
-                            lockstep, process, priority)
+                            lockstep, process, priority, **cpus)
             cpu = run['cpu_percent']
             common = {'process': process, 'executor': executor, 'realtime_priority': priority,
+                      **cpus,
                       'cpu_percent': cpu,
                       'cpu_percent_total': sum(cpu.values()),
                       'cpu_percent_graph': sum(v for k, v in cpu.items() if k != 'recorder'),
@@ -642,9 +663,19 @@ def run(args: argparse.Namespace) -> int:
         return rig_benchmark.main(['--seconds', f'{args.duration:g}', '--burst',
                                    str(args.burst), '--executor', executor]
                                   + (['--keep'] if args.keep else []))
+    # The graph's processes run in sessions of their own (a terminal's Ctrl-C reaches only
+    # this one, which stops them in order): a SIGTERM (timeout, a job runner) must stop them
+    # too, through the same finally, not leave a 1 kHz graph running.
+    previous = signal.signal(signal.SIGTERM, _terminated)
     try:
         print(json.dumps(ros_benchmark(args), indent=2))
     except RuntimeError as exc:
         print(f'bench --ros: {exc}', file=sys.stderr)
         return 2
+    finally:
+        signal.signal(signal.SIGTERM, previous)
     return 0
+
+
+def _terminated(signum: int, frame: Any) -> None:
+    raise SystemExit(128 + signum)

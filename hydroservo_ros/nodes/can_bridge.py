@@ -27,7 +27,7 @@ Transitions
     * ``configure``: load the DBC and check the mapping against it, open the bus and start
       receiving (``BridgeCore.configure``); create the lifecycle publishers of exactly the
       simulator's sensor topics (same names, types, units and QoS as plant_sim), the
-      /<axis>/valve_cmd subscriptions (reliable, as the controllers publish), /diagnostics
+      /<axis>/valve_cmd subscriptions (best effort, as the controllers publish), /diagnostics
       (1 Hz) and the latched /hydroservo/config, and the timer that calls
       ``BridgeCore.tick`` at ``command_rate_hz``. A DBC or bus error fails the transition
       (the node stays unconfigured, the reason is logged).

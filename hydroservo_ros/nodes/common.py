@@ -27,14 +27,15 @@ Parameters
     :func:`hydroservo_ros.params.load_split` reads the same file without ROS.
 
 QoS (the table of :mod:`hydroservo_ros.topics`)
-    Sensor topics and references: ``qos_profile_sensor_data`` (best effort, keep last 5) on
-    both ends. A reference is a stream at the control rate where only the newest sample
-    matters: as a reliable topic, one sample lost in transport held the later ones back until
-    its repair, and a controller saw its reference stall for 0.3-0.4 s (twice in 13 runs of
-    the 100 Hz loop) and went neutral while the reference node kept publishing.
-    Valve commands and /diagnostics: reliable, volatile, keep last 10 (a controller's final
-    neutral command is acknowledged; the plant's and the bridge's command timeout covers a
-    late one).
+    Sensor topics, references and valve commands: ``qos_profile_sensor_data`` (best effort,
+    keep last 5) on both ends. A reference or a command is a stream at the control rate where
+    only the newest sample matters: as a reliable topic, one sample lost in transport held
+    the later ones back until its repair, and a controller saw its reference stall for
+    0.3-0.4 s (twice in 13 runs of the 100 Hz loop) and went neutral while the reference node
+    kept publishing. The plant's and the bridge's command timeout covers a lost command (the
+    final neutral included); a reliable command writer and its readers also cost the composed
+    graph about 75 us of each 1 ms sample (issue 10). /diagnostics: reliable, volatile, keep
+    last 10.
     /hydroservo/config: reliable, transient local, keep last 1 ("latched"); its subscribers
     keep the last 100, one per publishing node.
 
@@ -76,7 +77,10 @@ Scheduling
     unless its file says otherwise; config/can_bridge.yaml: 50). Above 0, every thread of the
     process runs under SCHED_FIFO at that priority from the end of the start-up on
     (:mod:`hydroservo_ros.scheduling`), logged; where the process may not ask for it, a
-    warning says so and the node runs at the default scheduler.
+    warning says so and the node runs at the default scheduler. The read-only parameter
+    ``cpu_affinity`` ('' by default: every CPU) keeps every thread of the process on the CPUs
+    it lists (``taskset -c`` form), e.g. the 1 kHz graph on a core of its own; the nodes of
+    one process that set it must agree (a start-up error names them otherwise).
 
 Logging
     :class:`RosLogHandler` forwards Python ``logging`` records to a node's ROS logger, so a
@@ -87,6 +91,7 @@ Logging
 from __future__ import annotations
 
 import faulthandler
+import functools
 import gc
 import logging
 import math
@@ -100,7 +105,9 @@ from hydroservo_ros.dds_profile import apply_default_profile
 from hydroservo_ros.model.measurement import AXES
 from hydroservo_ros.nodes.options import SPIN_READ_ONLY, SpinOptions
 from hydroservo_ros.params import from_flat, iter_specs, ParameterError, ParamSpec
-from hydroservo_ros.scheduling import SchedulingResult, set_realtime_priority
+from hydroservo_ros.scheduling import (AffinityResult, format_cpu_list, parse_cpu_list,
+                                       SchedulingResult, set_cpu_affinity,
+                                       set_realtime_priority)
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
 import rclpy
@@ -124,17 +131,22 @@ import yaml
 SENSOR_QOS = qos_profile_sensor_data
 #: References: the sensor-data QoS (see the module docstring).
 REFERENCE_QOS = SENSOR_QOS
-#: Valve commands: reliable, volatile, keep last 10.
-COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                         reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.VOLATILE)
+#: Valve commands: the sensor-data QoS too (best effort, keep last 5). At 1 kHz the newest
+#: command is the one that counts (a lost one is replaced a period later, and the receiver's
+#: watchdog covers a stream that stops); as reliable, a reliable writer and reader cost the
+#: composed graph about 75 us of its 1 ms a sample (issue 10), and a lost sample would hold
+#: the later ones back until its repair, as it did the references. In lockstep a sample that
+#: plant_sim publishes again (no command within lockstep_timeout) gets its command again.
+COMMAND_QOS = SENSOR_QOS
 #: /clock (plant_sim in lockstep): best effort, keep last 1, as rclcpp's ClockQoS and as
 #: rclpy's TimeSource subscribes.
 CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                        reliability=ReliabilityPolicy.BEST_EFFORT,
                        durability=DurabilityPolicy.VOLATILE)
 #: /diagnostics: the usual diagnostic_msgs QoS (reliable, keep last 10).
-DIAGNOSTICS_QOS = COMMAND_QOS
+DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                             reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.VOLATILE)
 #: /hydroservo/config: reliable, transient local, keep last 1 (late joiners get it).
 LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                          reliability=ReliabilityPolicy.RELIABLE,
@@ -172,7 +184,9 @@ def qos_for(topic: str, subscriber: bool = False) -> QoSProfile:
         return SENSOR_QOS
     if topic.endswith('/reference'):
         return REFERENCE_QOS
-    return COMMAND_QOS
+    if topic.endswith('/valve_cmd'):
+        return COMMAND_QOS
+    return DIAGNOSTICS_QOS
 
 
 # -- parameters --------------------------------------------------------------------------------
@@ -188,7 +202,9 @@ def descriptor(kind: Any, spec: ParamSpec, read_only: bool = False) -> Parameter
     text = f'{spec.description}{unit}; source: {spec.source}'
     if read_only:
         text += ' (read-only: set it in the parameter file)'
-    desc = ParameterDescriptor(description=text, read_only=read_only)
+    # A checked string that may come as an int (cpu_affinity: 1) takes either type.
+    desc = ParameterDescriptor(description=text, read_only=read_only,
+                               dynamic_typing=spec.check is not None)
     if kind is float and (spec.low is not None or spec.high is not None):
         desc.floating_point_range = [FloatingPointRange(
             from_value=-math.inf if spec.low is None else float(spec.low),
@@ -199,7 +215,7 @@ def descriptor(kind: Any, spec: ParamSpec, read_only: bool = False) -> Parameter
             from_value=-2 ** 63 if spec.low is None else int(spec.low),
             to_value=2 ** 63 - 1 if spec.high is None else int(spec.high), step=1)]
         desc.additional_constraints = f'allowed {spec.range_text()}'
-    elif spec.choices is not None:
+    elif spec.choices is not None or spec.allowed:
         desc.additional_constraints = f'allowed {spec.range_text()}'
     return desc
 
@@ -477,22 +493,93 @@ SENSOR_FIELDS = {'position': 'position', 'p1': 'pressure_bottom', 'p2': 'pressur
                  'force': 'load_force', 'pump': 'pressure_pump'}
 
 
-class SerializedSensor:
-    """The CDR bytes of one sensor topic's message, filled in place and published as bytes.
+class SerializedMessage:
+    """The CDR bytes of one topic's message, filled in place and published as bytes.
 
     rclpy's ``Publisher.publish`` takes serialized bytes as well as a message (rcl's
-    ``publish_serialized_message``); a sensor message of the bench differs from sample to
-    sample only in its stamp and its value, so plant_sim keeps each one's bytes and writes
-    those three fields at their offsets, skipping the conversion of a Python message that
-    ``publish`` does otherwise: about 3-5 us of the 8-9 us a publish costs, nine times a
-    sample at 1 kHz (issue 10).
+    ``publish_serialized_message``); a message of the bench's 1 kHz topics differs from
+    sample to sample only in its stamp and one or two float64 values, so a node keeps its
+    bytes and writes those fields at their offsets, skipping the conversion of a Python
+    message that ``publish`` does otherwise: about 3-5 us of the 8-9 us a publish costs (a
+    JointState, with its four arrays, more), nine times a sample in plant_sim at 1 kHz, once
+    in each controller (the command) and reference (issue 10).
 
     The bytes and offsets are those the bags are written with
-    (:func:`hydroservo_ros.experiment.bag.sensor_layout`, rosbags' serialization: rclpy's
+    (:func:`hydroservo_ros.experiment.bag.message_layout`, rosbags' serialization: rclpy's
     own ``serialize_message`` returns trailing bytes past the message, which rosbags' reader
     refuses). At start-up a filled copy is read back with rclpy's ``deserialize_message``
-    and must equal the topic's message filled the usual way
-    (:func:`fill_sensor_message`).
+    and must equal the topic's message filled the usual way (``fill``).
+
+    Args:
+        msg: The topic's message template (its rclpy class and fixed fields).
+        kind: The topic's kind in :func:`~hydroservo_ros.experiment.bag.message_layout`.
+        axis: Its axis.
+        fill: ``fill(msg, stamp_ns, *values)`` writes the values (in :meth:`serialize`'s
+            order) into a copy of ``msg`` the usual way, for the start-up check.
+
+    Raises:
+        ValueError: the bytes do not read back as that message (another message layout):
+            publish messages instead.
+    """
+
+    #: The float64 fields of :meth:`serialize`, by kind ('value' for every other kind).
+    FIELDS = {'reference': ('value', 'velocity')}
+
+    def __init__(self, msg: Any, kind: str, axis: str,
+                 fill: Callable[..., None]) -> None:
+        import copy
+        import struct
+
+        from rclpy.serialization import deserialize_message
+
+        from hydroservo_ros.experiment.bag import message_layout
+        template, offsets = message_layout(kind, axis)
+        self._buffer = bytearray(template)
+        self._stamp = ((struct.Struct('<i'), offsets['sec']),
+                       (struct.Struct('<I'), offsets['nanosec']))
+        double = struct.Struct('<d')
+        self._fields = tuple((double, offsets[name])
+                             for name in self.FIELDS.get(kind, ('value',)))
+        stamp = 1_234_567_890_123_456_789
+        values = [-0.123456789e5 * (1 + i) for i in range(len(self._fields))]
+        expected = copy.deepcopy(msg)
+        fill(expected, stamp, *values)
+        if deserialize_message(self.serialize(stamp, *values), type(msg)) != expected:
+            raise ValueError(f'the CDR bytes of {kind} ({axis}) do not read back as the '
+                             'message')
+
+    def serialize(self, stamp_ns: int, *values: float) -> bytes:
+        """Return the message's bytes with this stamp [ns] and values (SI units)."""
+        sec, nanosec = divmod(stamp_ns, NS_PER_S)
+        buf = self._buffer
+        (sec_packer, sec_at), (nanosec_packer, nanosec_at) = self._stamp
+        sec_packer.pack_into(buf, sec_at, sec)
+        nanosec_packer.pack_into(buf, nanosec_at, nanosec)
+        for (packer, offset), value in zip(self._fields, values):
+            packer.pack_into(buf, offset, value)
+        return bytes(buf)
+
+
+def message_payload(node: 'BenchNode', msg: Any, kind: str, axis: str,
+                    fill: Callable[..., None]) -> Callable[..., Any]:
+    """Return ``payload(stamp_ns, *values)``: what a node publishes for one sample.
+
+    The topic's CDR bytes (:class:`SerializedMessage`); where its layout is not the one
+    expected, ``msg`` itself, filled in place by ``fill(msg, stamp_ns, *values)`` (warned).
+    """
+    try:
+        return SerializedMessage(msg, kind, axis, fill).serialize
+    except ValueError as exc:   # not a fixed CDR layout: publish the message itself
+        node.warn_throttled('serialized', f'publishing messages, not bytes: {exc}')
+
+    def filled(stamp_ns: int, *values: float) -> Any:
+        fill(msg, stamp_ns, *values)
+        return msg
+    return filled
+
+
+class SerializedSensor(SerializedMessage):
+    """A sensor topic's :class:`SerializedMessage`, filled from an AxisMeasurement.
 
     Args:
         msg: The topic's message template (:func:`sensor_outputs`).
@@ -500,43 +587,18 @@ class SerializedSensor:
         axis: Its axis.
 
     Raises:
-        ValueError: the bytes do not read back as that message (another message layout):
-            publish messages instead.
+        ValueError: as :class:`SerializedMessage`.
     """
 
     def __init__(self, msg: Any, kind: str, axis: str) -> None:
-        import copy
         import operator
-        import struct
 
-        from rclpy.serialization import deserialize_message
-
-        from hydroservo_ros.experiment.bag import sensor_layout
         from hydroservo_ros.model.measurement import AxisMeasurement
         self._value_of = operator.attrgetter(SENSOR_FIELDS[kind])
-        template, offsets = sensor_layout(kind, axis)
-        self._buffer = bytearray(template)
-        self._sec = (struct.Struct('<i'), offsets['sec'])
-        self._nanosec = (struct.Struct('<I'), offsets['nanosec'])
-        self._value = (struct.Struct('<d'), offsets['value'])
-        stamp, value = 1_234_567_890_123_456_789, -0.123456789e5
-        expected = copy.deepcopy(msg)
-        fill_sensor_message(expected, kind, AxisMeasurement(0.0, *[value] * 5), stamp)
-        if deserialize_message(self.serialize(stamp, value), type(msg)) != expected:
-            raise ValueError(f'the CDR bytes of {kind} ({axis}) do not read back as the '
-                             'message')
 
-    def serialize(self, stamp_ns: int, value: float) -> bytes:
-        """Return the message's bytes with this stamp [ns] and value (SI units)."""
-        sec, nanosec = divmod(stamp_ns, NS_PER_S)
-        buf = self._buffer
-        packer, offset = self._sec
-        packer.pack_into(buf, offset, sec)
-        packer, offset = self._nanosec
-        packer.pack_into(buf, offset, nanosec)
-        packer, offset = self._value
-        packer.pack_into(buf, offset, value)
-        return bytes(buf)
+        def fill(m: Any, stamp: int, value: float) -> None:
+            fill_sensor_message(m, kind, AxisMeasurement(0.0, *[value] * 5), stamp)
+        super().__init__(msg, kind, axis, fill)
 
     def fill(self, measurement: Any, stamp_ns: int) -> bytes:
         """Return the bytes of this topic's sample of an AxisMeasurement, stamped ``stamp_ns``."""
@@ -562,6 +624,13 @@ def fill_command(msg: Any, value: float, stamp_ns: int) -> None:
     """
     set_stamp(msg.header.stamp, stamp_ns)
     msg.effort[0] = value
+
+
+def fill_reference(msg: Any, stamp_ns: int, position: float, velocity: float) -> None:
+    """Write a reference into its /<axis>/reference JointState in place (m, m/s, ns)."""
+    set_stamp(msg.header.stamp, stamp_ns)
+    msg.position[0] = position
+    msg.velocity[0] = velocity
 
 
 class CommandClock:
@@ -658,12 +727,95 @@ def ros_python_logger(node: Node, name: str) -> logging.Logger:
 
 
 # -- the node base and main() ------------------------------------------------------------------
+def ros_typename(msg_type: type) -> str:
+    """Return the ROS name of a message class, e.g. ``sensor_msgs/msg/JointState``."""
+    package, kind = msg_type.__module__.split('.')[:2]
+    return f'{package}/{kind}/{msg_type.__name__}'
+
+
+@functools.lru_cache(maxsize=1)
+def decoding_typestore() -> Any:
+    """Return the rosbags typestore of ROS 2 Jazzy's messages (built once per process)."""
+    from rosbags.typesys import Stores, get_typestore
+    return get_typestore(Stores.ROS2_JAZZY)
+
+
+class MessageDecoder:
+    """Turns a subscription's serialized message into a message object, cheaply.
+
+    At 1 kHz, what a subscription costs the process is mostly rclpy's conversion of each
+    message into a Python message object: six subscriptions of the sensor topics took
+    31-33 % of a core taken as messages and 10-12 % taken serialized (``raw=True``;
+    tools/message_cost.py, issue 10). rosbags' CDR deserializer (generated per type) then
+    reads a JointState or a FluidPressure in 3-5 us. Its messages have the fields of rclpy's
+    (``header.stamp.sec``, ``position``, ``fluid_pressure``, ...; float64 arrays as numpy
+    arrays), so the nodes' callbacks read either.
+
+    A message rosbags refuses (another encapsulation than plain CDR, as another middleware
+    may send) is read with rclpy's ``deserialize_message`` instead (:attr:`fallbacks`); one
+    that neither reads is dropped (:attr:`dropped`, ``decode`` returns None), never raised
+    into the executor.
+
+    Args:
+        msg_type: The topic's rclpy message class.
+    """
+
+    def __init__(self, msg_type: type) -> None:
+        from rosbags.serde import SerdeError
+        self.msg_type = msg_type
+        self.typename = ros_typename(msg_type)
+        self._deserialize = decoding_typestore().deserialize_cdr
+        self._refused = SerdeError
+        self.fallbacks = 0
+        self.dropped = 0
+
+    def decode(self, raw: bytes) -> Any:
+        """Return the message of ``raw`` (rosbags', or rclpy's), or None if it is unreadable."""
+        try:
+            return self._deserialize(raw, self.typename)
+        except self._refused:
+            pass
+        from rclpy.serialization import deserialize_message
+        try:
+            msg = deserialize_message(raw, self.msg_type)
+        except Exception:  # noqa: BLE001 - rclpy raises several kinds; the message is lost
+            self.dropped += 1
+            return None
+        self.fallbacks += 1
+        return msg
+
+
 class BenchNode(Node):
-    """Base of the bench nodes: a shutdown hook and throttled warnings."""
+    """Base of the bench nodes: a shutdown hook, throttled warnings, decoded subscriptions."""
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
         self._warned_ns: dict[str, int] = {}
+        self.decoders: dict[str, MessageDecoder] = {}
+
+    def create_decoded_subscription(self, msg_type: type, topic: str,
+                                    callback: Callable[[Any], None], qos: QoSProfile) -> Any:
+        """Subscribe to ``topic`` serialized; ``callback`` gets each message decoded.
+
+        :class:`MessageDecoder` (rosbags) does what rclpy's conversion of a message does, at
+        about a third of the cost: for the 1 kHz topics. A message that cannot be read is
+        dropped with a throttled warning naming the topic (the callback does not see it).
+
+        Returns:
+            The rclpy subscription.
+        """
+        decoder = self.decoders[topic] = MessageDecoder(msg_type)
+        decode = decoder.decode
+
+        def on_serialized(raw: bytes) -> None:
+            msg = decode(raw)
+            if msg is None:
+                self.warn_throttled(f'undecodable {topic}',
+                                    f'{topic}: {decoder.dropped} message(s) that neither '
+                                    f'rosbags nor rclpy read as {decoder.typename}: dropped')
+                return
+            callback(msg)
+        return self.create_subscription(msg_type, topic, on_serialized, qos, raw=True)
 
     def on_shutdown(self) -> None:
         """Publish the final messages (neutral commands); called before rclpy shuts down."""
@@ -779,6 +931,35 @@ def apply_realtime_priority(nodes: Sequence[Node]) -> SchedulingResult:
              if node.has_parameter('realtime_priority')]
     result = set_realtime_priority(max(asked, default=0))
     if result.priority:
+        logger = nodes[0].get_logger()
+        (logger.info if result.applied else logger.warning)(f'scheduling: {result.describe()}')
+    return result
+
+
+def apply_cpu_affinity(nodes: Sequence[Node]) -> AffinityResult:
+    """Keep every thread of the process on the CPUs ``cpu_affinity`` of ``nodes`` asks; log it.
+
+    Raises:
+        ParameterError: the nodes that set it ask for different CPUs (one process has one
+            set), or a value is not a CPU list this process may run on.
+    """
+    asked: list[tuple[str, frozenset[int]]] = []
+    for node in nodes:
+        if node.has_parameter('cpu_affinity'):
+            value = node.get_parameter('cpu_affinity').value
+            try:
+                cpus = parse_cpu_list(value, f'parameter cpu_affinity = {value!r} of '
+                                             f'{node.get_name()}')
+            except ValueError as exc:
+                raise ParameterError(str(exc)) from None
+            if cpus:
+                asked.append((node.get_name(), cpus))
+    if len({cpus for _, cpus in asked}) > 1:
+        text = ', '.join(f'{name}: {format_cpu_list(cpus)!r}' for name, cpus in asked)
+        raise ParameterError(f'parameter cpu_affinity differs between the nodes of one process '
+                             f'({text}); one process runs on one CPU set: give them the same')
+    result = set_cpu_affinity(asked[0][1] if asked else frozenset())
+    if result.cpus:
         logger = nodes[0].get_logger()
         (logger.info if result.applied else logger.warning)(f'scheduling: {result.describe()}')
     return result
@@ -912,6 +1093,7 @@ def run_nodes(factories: Sequence[NodeFactory], args: list[str] | None = None,
     try:
         for name, factory in factories:
             nodes.append(factory())
+        apply_cpu_affinity(nodes)
         apply_realtime_priority(nodes)
         freeze_startup_objects()
         spin_until_stopped(nodes, stop.event, executor)

@@ -96,11 +96,12 @@ from typing import Any
 from hydroservo_ros import messages, topics
 from hydroservo_ros.control.base import KernelController
 from hydroservo_ros.control.timing import DelayHistogram, TimingLimits, TimingMonitor
+from hydroservo_ros.experiment import bag
 from hydroservo_ros.model.measurement import AxisMeasurement, Reference
 from hydroservo_ros.nodes.common import (BenchNode, command_message, COMMAND_QOS,
                                          ConfigPublisher, DiagnosticsPublisher, fill_command,
-                                         now_ns, NS_PER_S, ParameterGroups, REFERENCE_QOS,
-                                         SENSOR_QOS)
+                                         message_payload, now_ns, NS_PER_S, ParameterGroups,
+                                         REFERENCE_QOS, SENSOR_QOS)
 from hydroservo_ros.nodes.options import CONTROLLER_READ_ONLY, ControllerNodeOptions
 from sensor_msgs.msg import JointState
 
@@ -178,18 +179,21 @@ class ControllerNode(BenchNode):
         self._episode_reasons: set[str] = set()   # logged since control last resumed
         self._level = messages.WARN
         self._last_command = 0.0
-        self._counts = {'computed': 0, 'neutral': 0, 'resets': 0, 'faults': 0}
+        self._counts = {'computed': 0, 'neutral': 0, 'resets': 0, 'faults': 0, 'resent': 0}
+        self._answer = (-1, 0.0)     # (stamp, value) of the last command published
 
         axis = self.axis
-        self._cmd_msg = command_message(axis)
+        self._command = message_payload(
+            self, command_message(axis), bag.COMMAND, axis,
+            lambda msg, stamp_ns, u: fill_command(msg, u, stamp_ns))
         self._cmd_pub = self.create_publisher(JointState, topics.valve_cmd(axis), COMMAND_QOS)
-        self.create_subscription(JointState, topics.position(axis), self._on_position,
-                                 SENSOR_QOS)
+        self.create_decoded_subscription(JointState, topics.position(axis), self._on_position,
+                                         SENSOR_QOS)
         self._channel_subscriptions: dict[int, Any] = {}
         self._matched_slots: tuple[int, ...] = (POSITION,)
         self._subscribe_channels()
-        self.create_subscription(JointState, topics.reference(axis), self._on_reference,
-                                 REFERENCE_QOS)
+        self.create_decoded_subscription(JointState, topics.reference(axis),
+                                         self._on_reference, REFERENCE_QOS)
         self._diagnostics = DiagnosticsPublisher(self)
         self._config = ConfigPublisher(self)
         self._make_timers()
@@ -290,13 +294,13 @@ class ControllerNode(BenchNode):
         from sensor_msgs.msg import FluidPressure
         axis = self.axis
         if channel == LOAD_FORCE:
-            return self.create_subscription(WrenchStamped, topics.load_cell(axis),
-                                            self._on_load_cell, SENSOR_QOS)
+            return self.create_decoded_subscription(WrenchStamped, topics.load_cell(axis),
+                                                    self._on_load_cell, SENSOR_QOS)
         topic = {PRESSURE_BOTTOM: topics.pressure_bottom(axis),
                  PRESSURE_ROD: topics.pressure_rod(axis),
                  PRESSURE_PUMP: topics.PUMP_PRESSURE}[channel]
-        return self.create_subscription(FluidPressure, topic, self._pressure_callback(channel),
-                                        SENSOR_QOS)
+        return self.create_decoded_subscription(FluidPressure, topic,
+                                                self._pressure_callback(channel), SENSOR_QOS)
 
     def _pressure_callback(self, channel: int):
         def callback(msg: Any) -> None:
@@ -361,7 +365,13 @@ class ControllerNode(BenchNode):
             self._stamps[slot] = stamp.sec * NS_PER_S + stamp.nanosec
         stamps = self._stamps
         sample = stamps[POSITION]
-        if sample == self._done_stamp or any(stamps[c] != sample for c in self._matched_slots):
+        if sample == self._done_stamp:
+            # plant_sim published this sample again: its command (best effort) was lost.
+            if slot == POSITION and self._answer[0] == sample:
+                self._cmd_pub.publish(self._command(sample, self._answer[1]))
+                self._counts['resent'] += 1
+            return
+        if any(stamps[c] != sample for c in self._matched_slots):
             return
         reference = self._refs.get(sample)
         if reference is None:
@@ -504,8 +514,8 @@ class ControllerNode(BenchNode):
     def _publish(self, u: float, stamp_ns: int) -> None:
         """Publish ``u`` stamped ``stamp_ns``: the stamp of the sample it answers, else now."""
         self._last_command = u
-        fill_command(self._cmd_msg, float(u), stamp_ns)
-        self._cmd_pub.publish(self._cmd_msg)
+        self._answer = (stamp_ns, float(u))
+        self._cmd_pub.publish(self._command(stamp_ns, float(u)))
 
     # -- diagnostics and shutdown ---------------------------------------------------------------
     def _publish_diagnostics(self) -> None:

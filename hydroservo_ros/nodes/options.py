@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 from hydroservo_ros.experiment.profiles import ProfileParams
 from hydroservo_ros.model.measurement import AXES
 from hydroservo_ros.params import param
+from hydroservo_ros.scheduling import cpu_list_parameter
 
 #: Storage plugins of the recorder (those of hydroservo_ros.experiment.bag.STORAGES).
 STORAGES = ('mcap', 'sqlite3')
@@ -54,6 +55,12 @@ class SpinOptions:
         'CAP_SYS_NICE or an rtprio limit, else a warning and the default scheduler); 0: the '
         'default scheduler. Nodes composed in one process: the highest they ask for',
         low=0, high=99)
+    cpu_affinity: str = param(
+        '', '-', 'issue 10 (2-core machine: the graph on CPU 1, its recorder on CPU 0)',
+        "CPUs every thread of the process runs on, in taskset -c form (1, '0,1', '0-1'; "
+        "Linux, no rights needed); '': every CPU the process was started with. Nodes "
+        'composed in one process must ask for the same (or leave it empty)',
+        check=cpu_list_parameter, allowed="CPUs of this machine in taskset -c form, or ''")
 
 
 @dataclass(frozen=True)
@@ -203,7 +210,7 @@ class RecorderParams:
 
 
 #: Read-only parameters every node has (:class:`SpinOptions`).
-SPIN_READ_ONLY = ('executor', 'realtime_priority')
+SPIN_READ_ONLY = ('executor', 'realtime_priority', 'cpu_affinity')
 #: Read-only parameters of each node (dotted names, or prefixes ending with '.'): set them in
 #: the parameter file or with -p at start-up; ``ros2 param set`` refuses them.
 CONTROLLER_READ_ONLY = ('axis', 'clock_mode')

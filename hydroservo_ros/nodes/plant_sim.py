@@ -59,7 +59,7 @@ Lockstep (``clock_mode: lockstep``; launch argument ``clock:=lockstep``)
     ``real_time_factor``). ``command_timeout`` and ``max_catch_up`` do not apply.
 
 Valve commands
-    /<axis>/valve_cmd (sensor_msgs/JointState, ``effort[0]``, reliable) are held (zero-order
+    /<axis>/valve_cmd (sensor_msgs/JointState, ``effort[0]``, best effort) are held (zero-order
     hold) until the next one; a command older than ``command_timeout`` or not finite means
     neutral (0.0). A command is as old as the sample it answers: its stamp echoes that
     sample's stamp, which this node gave it on its own clock (:class:`~hydroservo_ros.nodes.\
@@ -311,7 +311,8 @@ class PlantSimNode(BenchNode):
         for axis in AXES:
             callback = (self._lockstep.command_callback(axis) if self._lockstep is not None
                         else self._command_callback(axis))
-            self.create_subscription(JointState, topics.valve_cmd(axis), callback, COMMAND_QOS)
+            self.create_decoded_subscription(JointState, topics.valve_cmd(axis), callback,
+                                             COMMAND_QOS)
         self._diagnostics = DiagnosticsPublisher(self)
         self._config = ConfigPublisher(self)
         self._config.publish(self.param_groups.flat(),

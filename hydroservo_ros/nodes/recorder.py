@@ -20,8 +20,8 @@
 The bag is what ``ros2 bag record -s mcap`` writes (metadata.yaml plus one .mcap or .db3
 file, rosbag2 format version 9): messages are received serialized (``raw=True``) and written
 unchanged, stamped with the receive time, each topic with the QoS its publishers offer
-(sensor topics and references best effort, valve commands reliable, /hydroservo/config
-transient local) so that ``ros2 bag play`` republishes them the same way.
+(sensor topics, references and valve commands best effort, /diagnostics reliable,
+/hydroservo/config transient local) so that ``ros2 bag play`` republishes them the same way.
 ``python -m hydroservo_ros report`` reads this bag and one written by ``ros2 bag record``
 alike.
 
@@ -165,7 +165,7 @@ def bag_qos(topic: str) -> Any:
         return bag.latched_qos()
     if qos_for(topic).reliability == ReliabilityPolicy.BEST_EFFORT:
         return bag.sensor_qos()
-    return bag.command_qos()
+    return bag.diagnostics_qos()
 
 
 class RecorderNode(BenchNode):

@@ -18,7 +18,7 @@
     ros2 param set /reference profile.kind step        # switch the profile at run time
 
 The profile (hold, step, sine, trapezoid, excite: :class:`hydroservo_ros.experiment.profiles.
-ProfileParams`, under ``profile.``) is evaluated by the core's ``profiles.evaluate`` at the
+ProfileParams`, under ``profile.``) is evaluated by the core's ``profiles.evaluate_at`` at the
 time since the profile started, clamped to the axis' stroke, which is read from the bench
 parameter file (``bench_file``) so it is not a second copy of the number. With
 ``start_with_position`` (default) the profile time starts at the first /<axis>/position
@@ -52,11 +52,13 @@ import math
 from typing import Any
 
 from hydroservo_ros import messages, topics
-from hydroservo_ros.experiment.profiles import evaluate, guarded
+from hydroservo_ros.experiment import bag
+from hydroservo_ros.experiment.profiles import evaluate, evaluate_at, guarded
 from hydroservo_ros.model.parameters import load_bench
 from hydroservo_ros.nodes.common import (BenchNode, ConfigPublisher, DiagnosticsPublisher,
-                                         now_ns, NS_PER_S, ParameterGroups, REFERENCE,
-                                         REFERENCE_QOS, run, SENSOR_QOS, set_stamp)
+                                         fill_reference, message_payload, now_ns, NS_PER_S,
+                                         ParameterGroups, REFERENCE, REFERENCE_QOS, run,
+                                         SENSOR_QOS)
 from hydroservo_ros.nodes.options import REFERENCE_READ_ONLY, ReferenceNodeParams
 from hydroservo_ros.params import flatten, ParameterError
 
@@ -96,8 +98,9 @@ class ReferenceNode(BenchNode):
 
         from sensor_msgs.msg import JointState
         from std_msgs.msg import Header
-        self._msg = JointState(header=Header(frame_id=''), name=[self.axis], position=[0.0],
-                               velocity=[0.0], effort=[])
+        self._payload = message_payload(
+            self, JointState(header=Header(frame_id=''), name=[self.axis], position=[0.0],
+                             velocity=[0.0], effort=[]), bag.REFERENCE, self.axis, fill_reference)
         self._pub = self.create_publisher(JointState, topics.reference(self.axis), REFERENCE_QOS)
         self._position_sub = None
         self._update_position_subscription()
@@ -147,7 +150,7 @@ class ReferenceNode(BenchNode):
         from sensor_msgs.msg import JointState
         needed = self._position_needed()
         if needed and self._position_sub is None:
-            self._position_sub = self.create_subscription(
+            self._position_sub = self.create_decoded_subscription(
                 JointState, topics.position(self.axis), self._on_position, SENSOR_QOS)
         elif not needed and self._position_sub is not None:
             self.destroy_subscription(self._position_sub)
@@ -197,15 +200,10 @@ class ReferenceNode(BenchNode):
     def _publish_at(self, t: int, tau: float) -> None:
         """Publish the profile at its time ``tau`` [s], stamped ``t`` [ns]."""
         self._tau = tau
-        pos, vel = evaluate(self._params.profile, tau, self.stroke)
-        pos, vel = float(pos), float(vel)
+        pos, vel = evaluate_at(self._params.profile, tau, self.stroke)
         if self._guard_tripped:
             pos = vel = math.nan
-        msg = self._msg
-        set_stamp(msg.header.stamp, t)
-        msg.position[0] = pos
-        msg.velocity[0] = vel
-        self._pub.publish(msg)
+        self._pub.publish(self._payload(t, pos, vel))
         self._published += 1
         self._clamped += pos <= 0.0 or pos >= self.stroke
         self._last = (pos, vel)

@@ -16,7 +16,8 @@
 
     ros2 run hydroservo_ros sim_graph --controller smc --variant sigmoid --axis compression
         --profile sine [--clock lockstep] [--config-dir DIR] [--controller-params FILE]
-        [--executor events|single] [--ros-args --log-level warn ...]
+        [--executor events|single] [--realtime-priority N] [--cpu-affinity CPUS]
+        [--ros-args --log-level warn ...]
 
     ros2 launch hydroservo_ros sim.launch.py process:=composed ...   # the same, from launch
 
@@ -32,7 +33,9 @@ Options
     ``_<axis>``), ``--profile``, ``--clock``, ``--config-dir`` (default: the shipped
     config/), ``--controller-params``; and ``--executor`` (default: the nodes' ``executor``
     parameter, ``events`` in the shipped files), which sets the ``executor`` parameter of
-    every node: one process spins one executor.
+    every node: one process spins one executor; ``--realtime-priority`` and
+    ``--cpu-affinity`` (e.g. ``1``: every thread on CPU 1) likewise set those parameters of
+    every node (launch arguments ``realtime_priority``, ``cpu_affinity``).
 
 Parameters and names
     Which nodes, named how, with which parameters is :mod:`hydroservo_ros.graph`, the
@@ -95,6 +98,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument('--realtime-priority', type=int, default=0, metavar='N',
                    help="SCHED_FIFO priority of the process, 1-99, set as every node's "
                         'realtime_priority parameter; 0: the default scheduler (default)')
+    p.add_argument('--cpu-affinity', default='', metavar='CPUS',
+                   help='CPUs of every thread of the process in taskset -c form (1, 0-1), '
+                        "set as every node's cpu_affinity parameter; '': every CPU (default)")
     p.add_argument('--lockstep-wait-for', default='', metavar='NODES',
                    help="lockstep: plant_sim's lockstep_wait_for, the nodes (e.g. recorder) "
                         'that must subscribe to the positions before sample 0 (default: none)')
@@ -120,7 +126,7 @@ def specs(options: argparse.Namespace) -> list[graph.NodeSpec]:
     if options.executor is not None:
         out = [graph.NodeSpec(s.executable, s.name,
                               s.parameters + ({'executor': options.executor},)) for s in out]
-    return graph.with_realtime_priority(out, options.realtime_priority)
+    return graph.with_scheduling(out, options.realtime_priority, options.cpu_affinity)
 
 
 def build_order(nodes: list[graph.NodeSpec]) -> list[graph.NodeSpec]:
