@@ -745,11 +745,12 @@ class MessageDecoder:
 
     At 1 kHz, what a subscription costs the process is mostly rclpy's conversion of each
     message into a Python message object: six subscriptions of the sensor topics took
-    31-33 % of a core taken as messages and 10-12 % taken serialized (``raw=True``;
-    tools/message_cost.py, issue 10). rosbags' CDR deserializer (generated per type) then
-    reads a JointState or a FluidPressure in 3-5 us. Its messages have the fields of rclpy's
-    (``header.stamp.sec``, ``position``, ``fluid_pressure``, ...; float64 arrays as numpy
-    arrays), so the nodes' callbacks read either.
+    31-33 % of a core taken as messages and 10-12 % taken serialized (``raw=True``, not
+    read; issue 10). rosbags' CDR deserializer (generated per type) reads a FluidPressure in
+    3.6 us and a JointState in 9 us, where rclpy's ``deserialize_message`` takes 12-19 and
+    15 us. Its messages have the fields of rclpy's (``header.stamp.sec``, ``position``,
+    ``fluid_pressure``, ...; float64 arrays as numpy arrays), so the nodes' callbacks read
+    either.
 
     A message rosbags refuses (another encapsulation than plain CDR, as another middleware
     may send) is read with rclpy's ``deserialize_message`` instead (:attr:`fallbacks`); one
