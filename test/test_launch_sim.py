@@ -311,25 +311,18 @@ def test_sim_launch_composed_lockstep_equals_the_in_process_run(ros_package, ros
     assert figures['max_abs_dx_m'] < 1e-9 and figures['max_abs_du'] < 1e-9, figures
 
 
-@pytest.mark.parametrize('value', ['100', 'fifty'])
-def test_sim_launch_refuses_a_bad_realtime_priority(ros_package, ros2_cli, processes, value):
-    """``realtime_priority:=`` outside 0-99 fails the launch in one line naming it."""
-    run = LaunchRun(processes, 'sim.launch.py', {'realtime_priority': value})
+@pytest.mark.parametrize('name, value, message', [
+    ('realtime_priority', '100', 'allowed 0 (the default scheduler) to 99'),
+    ('realtime_priority', 'fifty', 'allowed 0 (the default scheduler) to 99'),
+    ('cpu_affinity', '0-x', "'0-x' is not a CPU number or range; allowed: CPUs of"),
+    ('recorder_cpu_affinity', '0-x', "'0-x' is not a CPU number or range; allowed: CPUs of"),
+])
+def test_sim_launch_refuses_a_bad_scheduling_argument(ros_package, ros2_cli, processes, name,
+                                                      value, message):
+    """A bad priority or CPU list fails the launch in one line naming the argument."""
+    run = LaunchRun(processes, 'sim.launch.py', {name: value, 'record': 'true'})
     code = run.proc.proc.wait(timeout=120)
     output = run.output()
     assert code != 0, output[-4000:]
-    assert f"realtime_priority:='{value}': allowed 0 (the default scheduler) to 99" in output, \
-        output[-4000:]
-    assert 'process started with pid' not in output, output[-4000:]
-
-
-@pytest.mark.parametrize('name', ['cpu_affinity', 'recorder_cpu_affinity'])
-def test_sim_launch_refuses_a_bad_cpu_affinity(ros_package, ros2_cli, processes, name):
-    """A CPU list this machine cannot run fails the launch in one line naming it."""
-    run = LaunchRun(processes, 'sim.launch.py', {name: '0-x', 'record': 'true'})
-    code = run.proc.proc.wait(timeout=120)
-    output = run.output()
-    assert code != 0, output[-4000:]
-    assert f"{name}:='0-x': '0-x' is not a CPU number or range; allowed: CPUs of" in output, \
-        output[-4000:]
+    assert f"{name}:='{value}': {message}" in output, output[-4000:]
     assert 'process started with pid' not in output, output[-4000:]

@@ -31,15 +31,19 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 
-#: A child with one thread started before the change and one after; prints every thread's
-#: policy and priority, and what the call returned.
-CHILD = r"""
+#: The start of a child: one thread started before the change (the middleware's threads).
+BEFORE = r"""
 import json, os, sys, threading
-from hydroservo_ros.scheduling import set_realtime_priority
+from hydroservo_ros import scheduling
 started = threading.Event(); done = threading.Event()
 before = threading.Thread(target=lambda: (started.set(), done.wait()), daemon=True)
 before.start(); started.wait()
-result = set_realtime_priority(int(sys.argv[1]))
+"""
+
+#: A child with one thread started before the change and one after; prints every thread's
+#: policy and priority, and what the call returned.
+CHILD = BEFORE + r"""
+result = scheduling.set_realtime_priority(int(sys.argv[1]))
 seen = {}
 def look():
     tid = threading.get_native_id()
@@ -58,9 +62,9 @@ print(json.dumps({'priority': result.priority, 'threads': result.threads,
 """
 
 
-def _child(priority: int) -> dict:
+def _child(argument: object, script: str = CHILD) -> dict:
     env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get('PYTHONPATH', ''))
-    out = subprocess.run([sys.executable, '-c', CHILD, str(priority)], env=env, text=True,
+    out = subprocess.run([sys.executable, '-c', script, str(argument)], env=env, text=True,
                          capture_output=True, timeout=60, check=True)
     return json.loads(out.stdout)
 
@@ -100,13 +104,8 @@ def test_the_outcome_says_what_was_done():
 
 #: A child with one thread started before the change and one after; prints every thread's
 #: CPU set and what the call returned.
-AFFINITY_CHILD = r"""
-import json, os, sys, threading
-from hydroservo_ros.scheduling import parse_cpu_list, set_cpu_affinity
-started = threading.Event(); done = threading.Event()
-before = threading.Thread(target=lambda: (started.set(), done.wait()), daemon=True)
-before.start(); started.wait()
-result = set_cpu_affinity(parse_cpu_list(sys.argv[1]))
+AFFINITY_CHILD = BEFORE + r"""
+result = scheduling.set_cpu_affinity(scheduling.parse_cpu_list(sys.argv[1]))
 seen = {}
 def look():
     seen['after'] = sorted(os.sched_getaffinity(0))
@@ -124,10 +123,7 @@ print(json.dumps({'cpus': sorted(result.cpus), 'threads': result.threads,
 
 
 def _affinity_child(cpus: str) -> dict:
-    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get('PYTHONPATH', ''))
-    out = subprocess.run([sys.executable, '-c', AFFINITY_CHILD, cpus], env=env, text=True,
-                         capture_output=True, timeout=60, check=True)
-    return json.loads(out.stdout)
+    return _child(cpus, AFFINITY_CHILD)
 
 
 @pytest.mark.skipif(not hasattr(os, 'sched_setaffinity'), reason='Linux affinity calls')
