@@ -83,14 +83,16 @@ Parameters
     rebuilding the law's parameter dataclass; a valid one takes effect at the next sample and
     keeps the controller's state (integrator, filters).
 
-Shutdown: neutral is published before the context is shut down, and the node waits (1 s at
-most) until its subscribers acknowledged it; an exception in a callback publishes neutral, is
-logged and re-raised (the node then stops).
+Shutdown: neutral is published before the context is shut down, and the node keeps its
+publisher 0.2 s more, so that subscribers in other processes read it (best effort: no
+acknowledgment to wait for); an exception in a callback publishes neutral, is logged and
+re-raised (the node then stops).
 """
 
 from __future__ import annotations
 
 import math
+import time
 from typing import Any
 
 from hydroservo_ros import messages, topics
@@ -114,8 +116,9 @@ LOCKSTEP_REFERENCES = 8
 #: Shortest time between two log lines of one neutral reason, over episodes [s].
 REASON_LOG_PERIOD = 1.0
 
-#: Longest wait for the subscribers' acknowledgment of the final neutral command [s].
-SHUTDOWN_ACK_TIMEOUT = 1.0
+#: How long the final neutral command's publisher is kept before the node goes [s]
+#: (:meth:`ControllerNode.on_shutdown`).
+SHUTDOWN_HOLD = 0.2
 
 #: States of the node, as reported on /diagnostics.
 RUNNING = 'running'
@@ -560,15 +563,12 @@ class ControllerNode(BenchNode):
     def on_shutdown(self) -> None:
         """Publish the neutral valve command (before the context is shut down).
 
-        Then waits until every subscriber acknowledged it, ``SHUTDOWN_ACK_TIMEOUT`` at most:
-        the node is destroyed right after, and on a loaded machine a subscriber in another
-        process once missed this last sample (it saw a non-zero last command) when the
-        publisher went away at once. Fast DDS's acknowledgments follow its periodic
-        heartbeats, so the wait often lasts the whole timeout.
+        Then keeps the publisher for ``SHUTDOWN_HOLD`` s: the node is destroyed right after,
+        and a subscriber in another process reads a best-effort message from this process's
+        shared memory, which the writer's destruction invalidates (a subscriber missed this
+        last sample when the publisher went away at once: on a loaded machine when the
+        command was reliable and not acknowledged yet, and in CI once it was best effort).
         """
-        from rclpy.duration import Duration
         self._publish(0.0, self._unsolicited_stamp(now_ns(self)))
-        acked = self._cmd_pub.wait_for_all_acked(Duration(seconds=SHUTDOWN_ACK_TIMEOUT))
-        self.get_logger().info(
-            f'shutdown: neutral published on {topics.valve_cmd(self.axis)}'
-            + ('' if acked else f' (not acknowledged within {SHUTDOWN_ACK_TIMEOUT:g} s)'))
+        time.sleep(SHUTDOWN_HOLD)
+        self.get_logger().info(f'shutdown: neutral published on {topics.valve_cmd(self.axis)}')
