@@ -34,7 +34,7 @@ can take, and one Python process holds at most one core at a time (the GIL).
 A CPU set (``cpu_affinity``, :func:`set_cpu_affinity`) keeps the 1 kHz graph on a core of its
 own, away from the recorder and the rest of the machine, with no rights needed. On a 2-core
 machine the composed graph, pinned to CPU 1 with its recorder on CPU 0, met the issue-10
-delay target where the same run unpinned did not (docs/ros.md, The machine under the graph):
+targets in 8 of 10 runs, unpinned in 1 of 8 (docs/ros.md, CPU sets):
 on one core its threads (the executor's, the middleware's) hand each sample over without
 waking a second core, and the recorder's bursts of bag writing do not preempt it. The same
 as ``taskset -c`` at start-up, but for a process started by launch or ``ros2 run``, whose
