@@ -182,13 +182,14 @@ def recorder_awaits(axis: str = 'compression') -> str:
     return ','.join(t for one in axes for t in (topics.valve_cmd(one), topics.reference(one)))
 
 
-def with_scheduling(specs: list[NodeSpec], priority: int = 0,
+def with_scheduling(specs: list[NodeSpec], priority: int | None = None,
                     cpu_affinity: str = '') -> list[NodeSpec]:
     """Return ``specs`` with ``realtime_priority`` and ``cpu_affinity`` set last where given.
 
     Args:
         specs: The nodes.
-        priority: SCHED_FIFO priority (1-99); 0: as the files say.
+        priority: SCHED_FIFO priority (1-99), 0 for the default scheduler; None: as the files
+            and the nodes' defaults say (SCHED_FIFO 50 for the loop's nodes).
         cpu_affinity: CPU list in ``taskset -c`` form; '': as the files say.
 
     Raises:
@@ -197,8 +198,8 @@ def with_scheduling(specs: list[NodeSpec], priority: int = 0,
     """
     from hydroservo_ros.scheduling import check_realtime_priority, parse_cpu_list
     extra: dict[str, Any] = {}
-    if check_realtime_priority(priority):
-        extra['realtime_priority'] = priority
+    if priority is not None:
+        extra['realtime_priority'] = check_realtime_priority(priority)
     if parse_cpu_list(cpu_affinity):
         extra['cpu_affinity'] = cpu_affinity
     if not extra:

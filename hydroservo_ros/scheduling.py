@@ -14,31 +14,28 @@
 
 """Real-time scheduling of a process: SCHED_FIFO and a CPU set for every thread it has (Linux).
 
-The rig's safety path (can_bridge, and the rig emulator standing in for the ECU) must keep
-its 2 ms frames and its watchdogs while other programs load the PC. At the default
-scheduler they do not: beside two busy loops on a 2-core machine the bridge sent 458 command
-frames a second instead of 500, 375 of 7000 intervals over two periods (p99 6.3 ms). At
-SCHED_FIFO priority 50, the same run gave 500.0 Hz, p99 2.12 ms, the longest interval
-2.63 ms (``bench --ros --rig``, docs/can.md). The same policy and default priority as
-ros2_control's controller_manager (``thread_priority: 50``), and like it this needs the
-right to ask: root, CAP_SYS_NICE, or an ``rtprio`` limit (``/etc/security/limits.conf``:
-``@realtime - rtprio 98``); without it the process runs on at the default scheduler, and
-the caller logs a warning.
+The nodes of the 1 kHz loop (plant_sim, the controllers, the reference, sim_graph) and the
+rig path (can_bridge, the rig emulator) ask for SCHED_FIFO at :data:`DEFAULT_PRIORITY`, the
+priority ros2_control's controller_manager uses: at the default scheduler, a busy process
+beside the graph on a 2-core machine delays samples past what the law was discretized for
+(docs/ros.md, Real-time scheduling). It needs the right to ask: root, CAP_SYS_NICE or an
+``rtprio`` limit (``/etc/security/limits.conf``); without it the process runs on at the
+default scheduler and the caller logs one warning with :data:`PERMIT_HINT`.
 
 Every thread the process has when this runs gets the policy (the middleware's receive
-threads included: a command that waits in a normal-priority DDS thread is late too); threads
-started afterwards inherit it from the thread that starts them. The kernel's real-time
-throttling (``kernel.sched_rt_runtime_us``, 95 % by default) bounds what a runaway thread
-can take, and one Python process holds at most one core at a time (the GIL).
+threads included); threads started afterwards inherit it from the thread that starts them.
 
-A CPU set (``cpu_affinity``, :func:`set_cpu_affinity`) keeps the 1 kHz graph on a core of its
-own, away from the recorder and the rest of the machine, with no rights needed. On a 2-core
-machine the composed graph, pinned to CPU 1 with its recorder on CPU 0, met the issue-10
-targets in 8 of 10 runs, unpinned in 1 of 8 (docs/ros.md, CPU sets):
-on one core its threads (the executor's, the middleware's) hand each sample over without
-waking a second core, and the recorder's bursts of bag writing do not preempt it. The same
-as ``taskset -c`` at start-up, but for a process started by launch or ``ros2 run``, whose
-command line the user does not write.
+A runaway real-time thread (a spin, a hung callback that never sleeps) must not starve the
+machine, and kernels that run real-time tasks unthrottled (``kernel.sched_rt_runtime_us``
+equal to its period) do not stop it. :func:`set_realtime_priority` therefore sets
+``RLIMIT_RTTIME``: a thread that runs :data:`RUNAWAY_LIMIT` s under SCHED_FIFO without
+blocking makes the kernel send SIGXCPU, on which every thread is put back under the default
+scheduler (:func:`guard_runaway`); one that still runs :data:`KILL_LIMIT` s (SIGXCPU not
+handled in time) is killed by the kernel. The loop's threads block every sample period.
+
+A CPU set (``cpu_affinity``, :func:`set_cpu_affinity`) keeps a process on CPUs of its own,
+with no rights needed: the same as ``taskset -c`` at start-up, for a process started by
+launch or ``ros2 run``.
 """
 
 from __future__ import annotations
@@ -46,9 +43,29 @@ from __future__ import annotations
 from dataclasses import dataclass
 import os
 import re
+import signal
+import threading
+from typing import Callable
 
 #: Highest SCHED_FIFO priority Linux offers.
 MAX_PRIORITY = 99
+#: SCHED_FIFO priority of the loop's nodes and of the rig path unless their parameters say
+#: otherwise: ros2_control controller_manager's ``thread_priority``.
+DEFAULT_PRIORITY = 50
+#: CPU time a thread may run under SCHED_FIFO without blocking before the process is put
+#: back under the default scheduler [s] (RLIMIT_RTTIME soft limit). 200 periods of the
+#: 1 kHz loop, whose threads block every period; a full start-up garbage collection (under
+#: 0.1 s) runs before the policy is set.
+RUNAWAY_LIMIT = 0.2
+#: CPU time after which the kernel kills such a thread's process (RLIMIT_RTTIME hard limit,
+#: SIGKILL) if the demotion did not happen [s]: its commands stop, and the receivers'
+#: command timeouts hold the valves neutral.
+KILL_LIMIT = 1.0
+#: How to permit SCHED_FIFO without root (the log line of a refusal).
+PERMIT_HINT = ('permit it with an rtprio limit (a line "@realtime - rtprio 98" in '
+               '/etc/security/limits.conf and the user in group realtime, then log in again; '
+               'docs/ros.md, Real-time scheduling), or set realtime_priority: 0 to run at '
+               'the default scheduler without this warning')
 
 
 @dataclass(frozen=True)
@@ -75,9 +92,11 @@ class SchedulingResult:
         if self.priority == 0:
             return 'default scheduler (realtime_priority 0)'
         if self.error:
-            return (f'realtime_priority {self.priority}: {self.error}; running at the default '
-                    'scheduler (grant root, CAP_SYS_NICE or an rtprio limit)')
-        return f'SCHED_FIFO priority {self.priority} on {self.threads} threads'
+            return (f'SCHED_FIFO priority {self.priority} (realtime_priority) refused: '
+                    f'{self.error}; running at the default scheduler; {PERMIT_HINT}')
+        return (f'SCHED_FIFO priority {self.priority} on {self.threads} threads (a thread '
+                f'running {RUNAWAY_LIMIT:g} s without blocking puts the process back under '
+                'the default scheduler)')
 
 
 def check_realtime_priority(priority: object, label: str | None = None) -> int:
@@ -257,7 +276,59 @@ def set_realtime_priority(priority: int) -> SchedulingResult:
                 reset_scheduling()
             return SchedulingResult(priority, 0, f'{type(exc).__name__}: {exc.strerror}')
         done += 1
+    _limit_realtime_cpu()
     return SchedulingResult(priority, done)
+
+
+def _limit_realtime_cpu() -> None:
+    """Set RLIMIT_RTTIME (module docstring); where it cannot be set, nothing happens."""
+    try:
+        import resource
+        resource.setrlimit(resource.RLIMIT_RTTIME,
+                           (int(RUNAWAY_LIMIT * 1e6), int(KILL_LIMIT * 1e6)))
+    except (ImportError, AttributeError, OSError, ValueError):
+        pass
+
+
+#: What :func:`guard_runaway` calls when it demoted the process: one line saying so.
+RunawayReport = Callable[[str], None]
+_runaway: dict[str, str] = {}
+
+
+def runaway_demotion() -> str:
+    """Return why the process was put back under the default scheduler ('' if it was not)."""
+    return _runaway.get('reason', '')
+
+
+def guard_runaway(report: RunawayReport | None = None) -> bool:
+    """On SIGXCPU (a SCHED_FIFO thread over RLIMIT_RTTIME), demote every thread; report it.
+
+    Call from the main thread before or after :func:`set_realtime_priority`. Python runs the
+    handler in the main thread; a spin in Python code there is interrupted by it, and a spin
+    elsewhere while the main thread cannot run ends at :data:`KILL_LIMIT` (SIGKILL).
+
+    Args:
+        report: Called once with the log line (e.g. a node logger's ``error``).
+
+    Returns:
+        Whether the handler was installed (not on a platform without SIGXCPU, nor from a
+        thread other than the main one).
+    """
+    if not hasattr(signal, 'SIGXCPU') or threading.current_thread() is not \
+            threading.main_thread():
+        return False
+
+    def demote(signum: int, frame: object) -> None:
+        reset_scheduling()
+        if 'reason' in _runaway:
+            return
+        _runaway['reason'] = (f'a thread ran {RUNAWAY_LIMIT:g} s under SCHED_FIFO without '
+                              'blocking (RLIMIT_RTTIME)')
+        if report is not None:
+            report(f'scheduling: {_runaway["reason"]}: every thread put back under the '
+                   'default scheduler so that it cannot starve the machine')
+    signal.signal(signal.SIGXCPU, demote)
+    return True
 
 
 def reset_scheduling() -> None:

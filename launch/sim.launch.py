@@ -81,10 +81,11 @@ ARGUMENTS = (
     ('clock', 'realtime', 'realtime | lockstep: plant_sim advances one sample when the '
                           'controllers answered it and publishes /clock; every node runs '
                           'with use_sim_time'),
-    ('realtime_priority', '0', 'SCHED_FIFO priority (1-99) of plant_sim, the reference(s) '
-                               'and the controller(s): every thread of their processes (root, '
-                               'CAP_SYS_NICE or an rtprio limit, else a warning); 0: the '
-                               'default scheduler'),
+    ('realtime_priority', '', 'SCHED_FIFO priority (1-99) of plant_sim, the reference(s) '
+                              'and the controller(s): every thread of their processes (root, '
+                              'CAP_SYS_NICE or an rtprio limit, else a warning); 0: the '
+                              "default scheduler; '': the nodes' default (50; lockstep: the "
+                              'default scheduler)'),
     ('cpu_affinity', '', "CPUs (taskset -c form: '1', '0-1') of every thread of plant_sim, "
                          "the reference(s) and the controller(s); '': every CPU. On 2 cores: "
                          'cpu_affinity:=1 recorder_cpu_affinity:=0'),
@@ -129,10 +130,12 @@ def graph_choices(context) -> dict:
     return {name: choice(context, name, allowed) for name, allowed in GRAPH_ARGUMENTS.items()}
 
 
-def realtime_priority(context) -> int:
-    """Return ``realtime_priority`` as an int, or raise naming the argument and its range."""
+def realtime_priority(context) -> int | None:
+    """Return ``realtime_priority`` as an int (None: ''), or raise naming it and its range."""
     from hydroservo_ros.scheduling import check_realtime_priority
     text = LaunchConfiguration('realtime_priority').perform(context).strip()
+    if not text:
+        return None
     try:
         return check_realtime_priority(int(text) if text.lstrip('-').isdigit() else text,
                                        f'realtime_priority:={text!r}')
@@ -228,7 +231,8 @@ def graph_actions(context, directory: str) -> list:
         arguments.append(f'--config-dir={directory}')
         if wait_for:
             arguments.append(f'--lockstep-wait-for={wait_for}')
-        arguments.append(f'--realtime-priority={realtime_priority(context)}')
+        if realtime_priority(context) is not None:
+            arguments.append(f'--realtime-priority={realtime_priority(context)}')
         if cpu_affinity(context):
             arguments.append(f'--cpu-affinity={cpu_affinity(context)}')
         if extra:

@@ -25,8 +25,8 @@ import subprocess
 import sys
 
 from hydroservo_ros.scheduling import (AffinityResult, available_cpus, cpu_list_parameter,
-                                       format_cpu_list, parse_cpu_list, SchedulingResult,
-                                       set_realtime_priority)
+                                       format_cpu_list, KILL_LIMIT, parse_cpu_list,
+                                       RUNAWAY_LIMIT, SchedulingResult, set_realtime_priority)
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -96,10 +96,13 @@ def test_out_of_range_priority_is_an_error_naming_it(bad):
 def test_the_outcome_says_what_was_done():
     assert not SchedulingResult(0, 0).applied
     assert SchedulingResult(50, 4).applied
-    assert 'SCHED_FIFO priority 50 on 4 threads' == SchedulingResult(50, 4).describe()
+    assert SchedulingResult(50, 4).describe().startswith('SCHED_FIFO priority 50 on 4 threads')
     refused = SchedulingResult(50, 0, 'PermissionError: Operation not permitted')
     assert not refused.applied
-    assert 'default scheduler' in refused.describe() and 'rtprio' in refused.describe()
+    text = refused.describe()
+    assert 'refused: PermissionError: Operation not permitted' in text
+    assert 'running at the default scheduler' in text
+    assert 'rtprio 98" in /etc/security/limits.conf' in text and 'docs/ros.md' in text
 
 
 #: A child with one thread started before the change and one after; prints every thread's
@@ -184,3 +187,81 @@ def test_the_affinity_outcome_says_what_was_done():
     assert AffinityResult(frozenset({0, 1}), 9).describe() == 'CPUs 0-1 for 9 threads'
     refused = AffinityResult(frozenset({1}), 0, 'OSError: Invalid argument')
     assert not refused.applied and 'running on the CPUs it had' in refused.describe()
+
+
+#: A process at the default scheduler on one CPU that records the longest time it did not
+#: run for ``argv[2]`` s (a busy loop: whatever else runs on that CPU delays it).
+VICTIM = r"""
+import os, sys, time
+os.sched_setaffinity(0, {int(sys.argv[1])})
+print('ready', flush=True)
+last = time.monotonic(); end = last + float(sys.argv[2]); worst = 0.0
+while last < end:
+    now = time.monotonic(); worst = max(worst, now - last); last = now
+print(worst, flush=True)
+"""
+
+#: A SCHED_FIFO process on the victim's CPU that spins for ``argv[3]`` s in Python, with the
+#: runaway guard (``argv[2]`` 'guard') or with SIGXCPU ignored ('ignore'): the hung callback.
+SPINNER = r"""
+import json, os, signal, sys, time
+from hydroservo_ros import scheduling
+os.sched_setaffinity(0, {int(sys.argv[1])})
+lines = []
+if sys.argv[2] == 'guard':
+    scheduling.guard_runaway(lines.append)
+else:
+    signal.signal(signal.SIGXCPU, signal.SIG_IGN)
+result = scheduling.set_realtime_priority(50)
+start = time.monotonic()
+print(json.dumps({'applied': result.applied, 'error': result.error}), flush=True)
+while time.monotonic() - start < float(sys.argv[3]):
+    pass
+print(json.dumps({'policy': os.sched_getscheduler(0), 'lines': lines,
+                  'reason': scheduling.runaway_demotion()}), flush=True)
+"""
+
+
+def _race(mode: str, spin: float) -> tuple[float, subprocess.CompletedProcess]:
+    """Run SPINNER beside VICTIM on one CPU; return the victim's longest stall and the spinner."""
+    cpu = max(available_cpus())
+    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get('PYTHONPATH', ''))
+    victim = subprocess.Popen([sys.executable, '-c', VICTIM, str(cpu), str(spin + 1.5)],
+                              stdout=subprocess.PIPE, text=True)
+    assert victim.stdout.readline().strip() == 'ready'
+    spinner = subprocess.run([sys.executable, '-c', SPINNER, str(cpu), mode, str(spin)],
+                             env=env, capture_output=True, text=True, timeout=60)
+    out, _ = victim.communicate(timeout=60)
+    return float(out), spinner
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not hasattr(os, 'sched_setscheduler'), reason='Linux scheduling calls')
+def test_a_spinning_fifo_thread_is_demoted_and_cannot_starve_its_cpu():
+    """A SCHED_FIFO spin on a CPU holds a normal process there off for RUNAWAY_LIMIT at most.
+
+    Kernels that do not throttle real-time tasks (sched_rt_runtime_us equal to the period)
+    would give the victim nothing for as long as the spin lasts: here 2 s.
+    """
+    worst, spinner = _race('guard', 2.0)
+    started = json.loads(spinner.stdout.splitlines()[0])
+    if not started['applied']:
+        pytest.skip(f'no right to ask for SCHED_FIFO here: {started["error"]}')
+    end = json.loads(spinner.stdout.splitlines()[1])
+    assert end['policy'] == os.SCHED_OTHER, spinner.stdout
+    assert 'without blocking (RLIMIT_RTTIME)' in end['reason']
+    assert len(end['lines']) == 1 and 'default scheduler' in end['lines'][0], end
+    assert RUNAWAY_LIMIT * 0.8 < worst < RUNAWAY_LIMIT + 0.15, worst
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not hasattr(os, 'sched_setscheduler'), reason='Linux scheduling calls')
+def test_a_fifo_spin_that_ignores_the_demotion_is_killed_at_the_hard_limit():
+    """Without the handler (SIGXCPU ignored, as when the main thread cannot run it)."""
+    worst, spinner = _race('ignore', 3.0)
+    started = json.loads(spinner.stdout.splitlines()[0])
+    if not started['applied']:
+        pytest.skip(f'no right to ask for SCHED_FIFO here: {started["error"]}')
+    assert spinner.returncode == -9, (spinner.returncode, spinner.stdout)   # SIGKILL
+    assert len(spinner.stdout.splitlines()) == 1       # it never finished its spin
+    assert KILL_LIMIT * 0.8 < worst < KILL_LIMIT + 0.2, worst

@@ -105,8 +105,8 @@ from hydroservo_ros.dds_profile import apply_default_profile
 from hydroservo_ros.model.measurement import AXES
 from hydroservo_ros.nodes.options import SPIN_READ_ONLY, SpinOptions
 from hydroservo_ros.params import from_flat, iter_specs, ParameterError, ParamSpec
-from hydroservo_ros.scheduling import (AffinityResult, format_cpu_list, parse_cpu_list,
-                                       SchedulingResult, set_cpu_affinity,
+from hydroservo_ros.scheduling import (AffinityResult, format_cpu_list, guard_runaway,
+                                       parse_cpu_list, SchedulingResult, set_cpu_affinity,
                                        set_realtime_priority)
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
@@ -237,6 +237,9 @@ class ParameterGroups:
         on_change: Called as ``on_change(old_objects, new_objects)`` after an update was
             validated (before rclpy stores the values); may raise ParameterError or
             ValueError to refuse the update.
+        spin: The node's spin options class: :class:`SpinOptions`, or
+            :class:`~hydroservo_ros.nodes.options.LoopSpinOptions` for the nodes of the
+            1 kHz loop (SCHED_FIFO by default).
 
     Raises:
         ParameterError: a value of the parameter files is of the wrong type, out of range,
@@ -245,12 +248,12 @@ class ParameterGroups:
 
     def __init__(self, node: Node, classes: Sequence[type],
                  read_only: Iterable[str] = (),
-                 on_change: Callable[[list[Any], list[Any]], None] | None = None) -> None:
+                 on_change: Callable[[list[Any], list[Any]], None] | None = None,
+                 spin: type = SpinOptions) -> None:
         self._node = node
         self._classes = list(classes)
         self._count = len(self._classes)        # the caller's classes: those of `objects`
-        if SpinOptions not in self._classes:
-            self._classes.append(SpinOptions)
+        self._classes.append(spin)
         self._on_change = on_change
         self._read_only = tuple(read_only) + SPIN_READ_ONLY
         self.specs: dict[str, tuple[int, Any, ParamSpec]] = {}
@@ -925,14 +928,27 @@ def common_executor_kind(nodes: Sequence[Node]) -> str:
 def apply_realtime_priority(nodes: Sequence[Node]) -> SchedulingResult:
     """Schedule the process as the highest ``realtime_priority`` of ``nodes`` asks; log it.
 
-    Every thread the process has gets SCHED_FIFO (:mod:`hydroservo_ros.scheduling`); a
-    refusal is a warning, and the process runs on at the default scheduler.
+    Every thread the process has gets SCHED_FIFO (:mod:`hydroservo_ros.scheduling`), with
+    the runaway guard (a thread that does not block for ``RUNAWAY_LIMIT`` s demotes the
+    process, logged as an error). A refusal is one warning that says how to permit it, and
+    the process runs on at the default scheduler. Nodes in lockstep (``clock_mode``) ask for
+    nothing: simulated time has no deadline, and real-time threads that run flat out would
+    starve the recorder beside them.
     """
     asked = [int(node.get_parameter('realtime_priority').value) for node in nodes
              if node.has_parameter('realtime_priority')]
-    result = set_realtime_priority(max(asked, default=0))
+    priority = max(asked, default=0)
+    logger = nodes[0].get_logger()
+    lockstep = [node.get_name() for node in nodes if node.has_parameter('clock_mode')
+                and node.get_parameter('clock_mode').value == 'lockstep']
+    if priority and lockstep:
+        logger.info(f'scheduling: the default scheduler in lockstep (realtime_priority '
+                    f'{priority} applies to clock_mode realtime)')
+        priority = 0
+    if priority:
+        guard_runaway(logger.error)
+    result = set_realtime_priority(priority)
     if result.priority:
-        logger = nodes[0].get_logger()
         (logger.info if result.applied else logger.warning)(f'scheduling: {result.describe()}')
     return result
 
@@ -1095,8 +1111,8 @@ def run_nodes(factories: Sequence[NodeFactory], args: list[str] | None = None,
         for name, factory in factories:
             nodes.append(factory())
         apply_cpu_affinity(nodes)
+        freeze_startup_objects()        # its full collection before SCHED_FIFO's guard counts
         apply_realtime_priority(nodes)
-        freeze_startup_objects()
         spin_until_stopped(nodes, stop.event, executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

@@ -97,6 +97,8 @@ from typing import Any
 
 from hydroservo_ros import messages, topics
 from hydroservo_ros.control.base import KernelController
+from hydroservo_ros.control.neutral_log import (describe_neutral, is_timing_reason,
+                                                NeutralEpisode, TIMING_REMEDY)
 from hydroservo_ros.control.timing import DelayHistogram, TimingLimits, TimingMonitor
 from hydroservo_ros.experiment import bag
 from hydroservo_ros.model.measurement import AxisMeasurement, Reference
@@ -104,7 +106,8 @@ from hydroservo_ros.nodes.common import (BenchNode, command_message, COMMAND_QOS
                                          ConfigPublisher, DiagnosticsPublisher, fill_command,
                                          message_payload, now_ns, NS_PER_S, ParameterGroups,
                                          REFERENCE_QOS, SENSOR_QOS)
-from hydroservo_ros.nodes.options import CONTROLLER_READ_ONLY, ControllerNodeOptions
+from hydroservo_ros.nodes.options import (CONTROLLER_READ_ONLY, ControllerNodeOptions,
+                                          LoopSpinOptions)
 from sensor_msgs.msg import JointState
 
 #: Indices of the measurement channels (the order of AxisMeasurement after its stamp).
@@ -152,7 +155,7 @@ class ControllerNode(BenchNode):
         self._watchdog = None
         self.param_groups = ParameterGroups(
             self, [ControllerNodeOptions, self.LAW_PARAMS], read_only=CONTROLLER_READ_ONLY,
-            on_change=self._on_change)
+            on_change=self._on_change, spin=LoopSpinOptions)
         options, law = self.param_groups.objects
         self.axis = options.axis
         self.controller = self.make_controller(law, options.control_period)
@@ -180,6 +183,9 @@ class ControllerNode(BenchNode):
         self._state = RUNNING if self._lockstep else WAITING
         self._reason = '' if self._lockstep else 'no data yet'
         self._episode_reasons: set[str] = set()   # logged since control last resumed
+        self._episode = NeutralEpisode()          # the loud neutral's reminders
+        if self._blocked:
+            self._episode.neutral(now_ns(self))
         self._level = messages.WARN
         self._last_command = 0.0
         self._counts = {'computed': 0, 'neutral': 0, 'resets': 0, 'faults': 0, 'resent': 0}
@@ -233,6 +239,10 @@ class ControllerNode(BenchNode):
         if getattr(self, '_delays', None) is None:
             self._delays = DelayHistogram()   # between two /diagnostics reports: delay_p99_ms
             self._all_delays = DelayHistogram()   # since the start: delay_p99_total_ms
+            # Intervals between the stamps of the samples received, since the start: a lost
+            # or skipped sample shows as a longer one (stamp_interval_p99_total_ms).
+            self._stamp_intervals = DelayHistogram()
+            self._last_stamp_ns = 0
         # In lockstep the samples' timing is simulated time: regular by construction.
         self._timing_on = options.timing_monitor and not self._lockstep
 
@@ -347,6 +357,9 @@ class ControllerNode(BenchNode):
                 return
             stamp = msg.header.stamp
             stamp_ns = stamp.sec * NS_PER_S + stamp.nanosec
+            if self._last_stamp_ns > 0 and stamp_ns > self._last_stamp_ns:
+                self._stamp_intervals.add(stamp_ns - self._last_stamp_ns)
+            self._last_stamp_ns = stamp_ns
             if previous >= 0 and t - previous > self._stale_ns:
                 # The positions paused (this process stopped, or they stopped coming) for
                 # longer than stale_timeout, and this sample came before the watchdog saw it
@@ -401,6 +414,16 @@ class ControllerNode(BenchNode):
         if t - self._meas_ns[POSITION] > self._stale_ns:
             self._timing.reset()     # the samples stopped: the next one starts a new window
             self._neutral(t, self._no_position_reason(), messages.WARN)
+        if self._blocked and self._episode.due(t):
+            self.get_logger().warning(describe_neutral(self._episode.duration(t),
+                                                       self._neutral_reason()))
+
+    def _neutral_reason(self) -> str:
+        """Why the valve is neutral now (the recovery wait included)."""
+        if self._good_since is not None:
+            return (f'{self._reason}, then recovering: inputs good, waiting recovery_time '
+                    f'({self._options.recovery_time:g} s)' if self._reason else 'recovering')
+        return self._reason
 
     def _no_position_reason(self) -> str:
         return f'no {CHANNEL_NAMES[POSITION]} for more than {self._options.stale_timeout:g} s'
@@ -439,8 +462,10 @@ class ControllerNode(BenchNode):
             if not self._auto_reset or t - self._good_since < self._recovery_ns:
                 self._publish(0.0, stamp_ns)
                 self._counts['neutral'] += 1
+                self._episode.neutral(t)
                 return
             self.controller.reset()
+            self._episode.resumed()
             self._counts['resets'] += 1
             self._blocked = False
             self._episode_reasons.clear()
@@ -487,6 +512,7 @@ class ControllerNode(BenchNode):
         self._publish(0.0, self._unsolicited_stamp(t) if stamp_ns is None else stamp_ns)
         self._counts['neutral'] += 1
         self._good_since = None
+        self._episode.neutral(t)
         # Each distinct reason once per neutral episode, whatever order the reasons come in
         # (two alternating reasons used to log at every switch); a reason that comes back
         # in a later episode is logged again, at most once per REASON_LOG_PERIOD.
@@ -523,15 +549,19 @@ class ControllerNode(BenchNode):
     # -- diagnostics and shutdown ---------------------------------------------------------------
     def _publish_diagnostics(self) -> None:
         level = messages.OK if not self._blocked else self._level
+        neutral_for = self._episode.duration(now_ns(self)) if self._blocked else 0.0
         if self._blocked and self._good_since is not None:
             level, message = messages.WARN, 'recovering: inputs good, waiting recovery_time'
         elif self._blocked:
-            message = f'neutral: {self._reason}'
+            message = f'neutral for {neutral_for:.1f} s: {self._reason}'
         else:
             message = 'running'
         values = {'controller': self.controller.name, 'axis': self.axis,
+                  'neutral_for_s': f'{neutral_for:.3f}',
                   'fault_latched': str(self.controller.fault),
                   'last_command': f'{self._last_command:.6g}'}
+        if self._blocked and is_timing_reason(self._reason):
+            values['remedy'] = TIMING_REMEDY
         values.update({k: str(v) for k, v in self._counts.items()})
         figures = self._timing.figures()
         values.update({'timing_monitor': str(self._timing_on),
@@ -544,7 +574,10 @@ class ControllerNode(BenchNode):
                        'delay_p99_ms': f'{self._delays.quantile(0.99) * 1e3:.3f}',
                        'delays_counted': str(self._delays.count),
                        'delay_p99_total_ms': f'{self._all_delays.quantile(0.99) * 1e3:.3f}',
-                       'delays_counted_total': str(self._all_delays.count)})
+                       'delays_counted_total': str(self._all_delays.count),
+                       'stamp_interval_p99_total_ms':
+                           f'{self._stamp_intervals.quantile(0.99) * 1e3:.3f}',
+                       'stamp_intervals_counted_total': str(self._stamp_intervals.count)})
         self._delays.reset()
         self._diagnostics.publish([messages.DiagnosticStatusData(
             level=level, name=f'{self.get_name()}: {self.axis}', message=message,

@@ -27,8 +27,8 @@ from dataclasses import dataclass, field
 
 from hydroservo_ros.experiment.profiles import ProfileParams
 from hydroservo_ros.model.measurement import AXES
-from hydroservo_ros.params import param
-from hydroservo_ros.scheduling import cpu_list_parameter
+from hydroservo_ros.params import param, spec_of
+from hydroservo_ros.scheduling import cpu_list_parameter, DEFAULT_PRIORITY
 
 #: Storage plugins of the recorder (those of hydroservo_ros.experiment.bag.STORAGES).
 STORAGES = ('mcap', 'sqlite3')
@@ -50,17 +50,37 @@ class SpinOptions:
         'events: rclpy.experimental.EventsExecutor (single where this rclpy lacks it); '
         'single: rclpy SingleThreadedExecutor', choices=EXECUTORS)
     realtime_priority: int = param(
-        0, '-', 'ros2_control controller_manager thread_priority (50); can_bridge.yaml: 50',
+        0, '-', 'the default scheduler for nodes outside the 1 kHz loop (recorder)',
         'SCHED_FIFO priority of every thread of the process (1-99, Linux; needs root, '
-        'CAP_SYS_NICE or an rtprio limit, else a warning and the default scheduler); 0: the '
-        'default scheduler. Nodes composed in one process: the highest they ask for',
-        low=0, high=99)
+        'CAP_SYS_NICE or an rtprio limit, else one warning and the default scheduler); 0: '
+        'the default scheduler. Not applied in lockstep. Nodes composed in one process: the '
+        'highest they ask for', low=0, high=99)
     cpu_affinity: str = param(
         '', '-', 'issue 10 (2-core machine: the graph on CPU 1, its recorder on CPU 0)',
         "CPUs every thread of the process runs on, in taskset -c form (1, '0,1', '0-1'; "
         "Linux, no rights needed); '': every CPU the process was started with. Nodes "
         'composed in one process must ask for the same (or leave it empty)',
         check=cpu_list_parameter, allowed="CPUs of this machine in taskset -c form, or ''")
+
+
+@dataclass(frozen=True)
+class LoopSpinOptions(SpinOptions):
+    """:class:`SpinOptions` of the nodes of the 1 kHz loop: SCHED_FIFO by default."""
+
+    realtime_priority: int = param(
+        DEFAULT_PRIORITY, '-', 'ros2_control controller_manager thread_priority (50)',
+        spec_of(SpinOptions, 'realtime_priority').description,
+        low=0, high=99)
+
+
+#: Nodes of the loop (they spin :class:`LoopSpinOptions`), by node name.
+LOOP_NODES = ('plant_sim', 'reference', 'linear_controller', 'smc_controller')
+
+
+def spin_options_for(node_name: str) -> type:
+    """Return the spin options class of node ``node_name`` (its defaults differ)."""
+    loop = any(node_name == name or node_name.startswith(name + '_') for name in LOOP_NODES)
+    return LoopSpinOptions if loop else SpinOptions
 
 
 @dataclass(frozen=True)

@@ -84,7 +84,7 @@ from hydroservo_ros.nodes.common import (BenchNode, CLOCK_QOS, COMMAND_QOS, Comm
                                          ParameterGroups, PLANT_SIM, run,
                                          sensor_outputs, SENSOR_QOS, SerializedSensor,
                                          set_stamp)
-from hydroservo_ros.nodes.options import PLANT_SIM_READ_ONLY, PlantSimOptions
+from hydroservo_ros.nodes.options import LoopSpinOptions, PLANT_SIM_READ_ONLY, PlantSimOptions
 
 NODE_NAME = PLANT_SIM
 
@@ -276,7 +276,7 @@ class PlantSimNode(BenchNode):
         self._diag_timer = None
         self.param_groups = ParameterGroups(self, [PlantSimOptions, BenchParams],
                                             read_only=PLANT_SIM_READ_ONLY,
-                                            on_change=self._on_change)
+                                            on_change=self._on_change, spin=LoopSpinOptions)
         options, bench = self.param_groups.objects
         self.bench: BenchParams = bench
         # Compile (numba) or load the cached kernels now, not in the first timer tick.

@@ -59,7 +59,7 @@ from hydroservo_ros.nodes.common import (BenchNode, ConfigPublisher, Diagnostics
                                          fill_reference, message_payload, now_ns, NS_PER_S,
                                          ParameterGroups, REFERENCE, REFERENCE_QOS, run,
                                          SENSOR_QOS)
-from hydroservo_ros.nodes.options import REFERENCE_READ_ONLY, ReferenceNodeParams
+from hydroservo_ros.nodes.options import LoopSpinOptions, REFERENCE_READ_ONLY, ReferenceNodeParams
 from hydroservo_ros.params import flatten, ParameterError
 
 NODE_NAME = REFERENCE
@@ -78,7 +78,7 @@ class ReferenceNode(BenchNode):
         self._diag_timer = None
         self.param_groups = ParameterGroups(self, [ReferenceNodeParams],
                                             read_only=REFERENCE_READ_ONLY,
-                                            on_change=self._on_change)
+                                            on_change=self._on_change, spin=LoopSpinOptions)
         params: ReferenceNodeParams = self.param_groups.objects[0]
         self.axis = params.axis
         bench = load_bench(params.bench_file or None)

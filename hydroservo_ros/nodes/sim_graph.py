@@ -95,9 +95,10 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument('--controller-params', type=Path, default=None,
                    help='controller parameter file (default: <config-dir>/'
                         '<controller>_controller.yaml)')
-    p.add_argument('--realtime-priority', type=int, default=0, metavar='N',
+    p.add_argument('--realtime-priority', type=int, default=None, metavar='N',
                    help="SCHED_FIFO priority of the process, 1-99, set as every node's "
-                        'realtime_priority parameter; 0: the default scheduler (default)')
+                        'realtime_priority parameter; 0: the default scheduler (default: '
+                        "the nodes' files and defaults, SCHED_FIFO 50)")
     p.add_argument('--cpu-affinity', default='', metavar='CPUS',
                    help='CPUs of every thread of the process in taskset -c form (1, 0-1), '
                         "set as every node's cpu_affinity parameter; '': every CPU (default)")
