@@ -66,11 +66,11 @@ def check_parameters(node: Any, classes: Iterable[type], files: Iterable[tuple[P
     """
     from rclpy.parameter import Parameter
 
-    from hydroservo_ros.nodes.options import SPIN_READ_ONLY, SpinOptions
-    # every node also has the read-only executor parameter (ParameterGroups adds it)
+    from hydroservo_ros.nodes.options import SPIN_READ_ONLY, spin_options_for, SpinOptions
+    # every node also has its read-only spin options (ParameterGroups adds them)
     classes = list(classes)
-    if SpinOptions not in classes:
-        classes.append(SpinOptions)
+    if not any(isinstance(c, type) and issubclass(c, SpinOptions) for c in classes):
+        classes.append(spin_options_for(node.get_name()))
     expected: dict[str, Any] = {}
     for path, section in files:
         expected.update(yaml_values(path, section))

@@ -251,3 +251,47 @@ def test_an_overloaded_graph_never_drives_the_load_into_an_end_stop(ros, process
     # in 8 s; issue 10 saw the unmonitored 1 kHz loop swing into the end stop).
     low, high = 0.2 - 0.05 - ENVELOPE_MARGIN, 0.2 + 0.05 + ENVELOPE_MARGIN
     assert low < min(x) and max(x) < high, (min(x), max(x))
+
+
+def _held_lines(ros, name: str) -> list:
+    return [log for log in ros.rosout if log.name == name and 'valve held neutral for' in log.msg]
+
+
+def _held_for(text: str) -> float:
+    return float(text.split('valve held neutral for ', 1)[1].split(' s', 1)[0])
+
+
+@pytest.mark.slow
+def test_a_held_neutral_is_logged_every_2_s_with_its_duration_reason_and_remedy(ros, tmp_path):
+    """The loud neutral: a timing trip that lasts is repeated, never only logged once."""
+    node = ros.start(SmcControllerNode, params_file(tmp_path, YAML, NAME, **TIMING))
+    diagnostics = collect_diagnostics(ros)
+    rig = ControllerRig(ros)
+    assert rig.run_until(lambda: rig.commands() and rig.commands()[-1] != 0.0, period=PERIOD)
+    assert rig.run_until(lambda: node._timing.tripped, timeout=10.0, period=5 * PERIOD)
+    assert rig.run_until(lambda: len(_held_lines(ros, NAME)) >= 2, timeout=8.0,
+                         period=5 * PERIOD)
+    first, second = _held_lines(ros, NAME)[:2]
+    assert first.level == second.level == 30, (first, second)        # WARN
+    stamps = [log.stamp.sec + log.stamp.nanosec * 1e-9 for log in (first, second)]
+    assert 1.9 <= stamps[1] - stamps[0] <= 2.15, stamps
+    assert 2.0 <= _held_for(first.msg) <= 2.2 and 4.0 <= _held_for(second.msg) <= 4.2
+    for log in (first, second):
+        assert 'timing: p95 sample interval' in log.msg, log.msg
+        assert 'remedy: ' in log.msg and 'realtime_priority' in log.msg, log.msg
+        assert 'clock:=lockstep' in log.msg and 'process:=composed' in log.msg, log.msg
+    assert ros.spin_until(lambda: any(
+        s['message'].startswith('neutral for ') and 'timing:' in s['message']
+        and 'remedy' in s['values'] and float(s['values']['neutral_for_s']) >= 2.0
+        for s in node_statuses(diagnostics, NAME)), 5.0)
+
+
+@pytest.mark.slow
+def test_a_controller_without_data_says_every_2_s_that_the_valve_is_held(ros, tmp_path):
+    ros.start(SmcControllerNode, params_file(tmp_path, YAML, NAME, **TIMING))
+    assert ros.spin_until(lambda: len(_held_lines(ros, NAME)) >= 2, 6.0)
+    lines = [log.msg for log in _held_lines(ros, NAME)]
+    assert all(line.endswith(': no position for more than 1 s') for line in lines), lines
+    assert not any('remedy' in line for line in lines)          # a timing reason's only
+    assert ros.spin_until(lambda: len(_held_lines(ros, NAME)) >= 3, 3.0)
+    assert len(_held_lines(ros, NAME)) == 3          # throttled: one every 2 s, no flood

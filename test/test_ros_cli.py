@@ -86,7 +86,7 @@ def node_classes(node: str) -> tuple[type, ...]:
         'smc_controller': (options.ControllerNodeOptions, SmcParams),
         'recorder': (options.RecorderParams,),
         'can_bridge': (BridgeParams,),
-    }[node] + (options.SpinOptions,)        # every node: ParameterGroups adds `executor`
+    }[node] + (options.spin_options_for(node),)   # every node: ParameterGroups adds them
 
 
 #: Fast DDS' log line (on stdout) when a new participant finds a shared-memory port number

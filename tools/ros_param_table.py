@@ -78,9 +78,9 @@ def node_table(node: str, files: str, classes: tuple, read_only: tuple[str, ...]
     lines = [f'#### {node}', '', f'Parameter file: {files}.', '',
              '| parameter | type | default | unit | allowed | set at run time | description |',
              '|---|---|---|---|---|---|---|']
-    # every node also has SpinOptions (ParameterGroups adds it, read-only)
+    # every node also has its spin options (ParameterGroups adds them, read-only)
     read_only = tuple(read_only) + options.SPIN_READ_ONLY
-    for cls in tuple(classes) + (options.SpinOptions,):
+    for cls in tuple(classes) + (options.spin_options_for(node),):
         for name, kind, spec, default in iter_specs(cls):
             unit = '' if spec.unit in ('', '-') else spec.unit
             allowed = spec.range_text()

@@ -12,64 +12,32 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""``python -m hydroservo_ros bench --ros``: the real-time ROS graph measured, as JSON.
+"""``python -m hydroservo_ros bench --ros``: the real-time ROS graph measured against its targets.
 
-A benchmark, not a test: it starts the simulated bench as real processes (recorder,
-plant_sim, the controller node, reference; each ``python -m hydroservo_ros.nodes.<node>``
-with the shipped parameter files and ``-p executor:=<kind>``), runs ``--duration`` seconds
-of the reference's sine in real time, once per executor of ``--executors`` and per process
-layout of ``--process`` (``separate``: a process per node; ``composed``: plant_sim, the
-reference and the controller in one ``python -m hydroservo_ros.nodes.sim_graph`` process on
-one executor, the recorder still a process of its own), and prints per run, from the
-recorder's bag and /proc:
+A benchmark, not a test: it starts the simulated bench as real processes, the layout
+sim.launch.py starts unless ``--process`` says otherwise (``composed``: plant_sim, the
+reference(s) and the controller(s) in one ``sim_graph`` process; ``separate``: a process per
+node), with the shipped parameter files and the nodes' own scheduling defaults, plus a
+recorder process. It runs ``--duration`` s of the reference's profile in real time, for
+each ``--axes``, executor and layout, and in lockstep, then prints per run a table of the
+targets (:data:`TARGETS`), each with its measured value, threshold and verdict, and one
+verdict line. ``--json FILE`` writes every figure (``-``: to stdout, the tables to stderr).
 
-- ``position``: samples recorded in the window against plant_sim's grid (duration / period;
-  a sample plant_sim skipped after a late tick counts as missing), their rate, and the
-  sample interval p50/p99/max from the header stamps and from the recorder's receive times;
-- ``commands``: valve commands recorded, per position sample;
-- ``controller_samples``: the position samples the controller received (one command each,
-  from its own ``computed`` + ``neutral`` counts on /diagnostics between its first and last
-  status in the window) per second and against the grid: what reached the controller, where
-  ``position`` is what reached the recorder (a separate process that may lose samples);
-- ``sensor_to_command_ms``: the controller's own measure (command time minus the sample's
-  stamp; its timing monitor's p50 and p95 over each /diagnostics window of ``timing_window``
-  periods, and the p99 over every command since its previous report): the median over the
-  windows of p50 and p95, the largest p95 and p99, the windows with a
-  computed command (a window in which the controller stayed neutral has none). Receive
-  times at the recorder are no measure of it: a recorder that lags stamps its backlog late;
-- ``cpu_percent``: per process, user + system time over the window (100 = one core);
-  ``cpu_percent_graph``: the processes of plant_sim, reference and controller together (the
-  recorder left out);
-- ``plant_sim``: its achieved rate and late ticks (its /diagnostics);
-- ``controller``: its timing-monitor trips and the neutral episodes it logged;
-- ``tracking``: max |e| over the window and its ratio to the offline lockstep run of the
-  same configuration (:func:`hydroservo_ros.experiment.runner.run_axis`);
-- ``cpu_steal_percent``: CPU time the hypervisor took from the machine during the run;
-  and once, ``machine_wakeup_latency_ms``: how late an idle process that sleeps to each
-  period wakes up, before and after the runs (``--machine-probe`` s each,
-  :mod:`hydroservo_ros.experiment.machine`): the floor under every delay and interval
-  figure of the graph on this machine at this time.
+The targets are judged on what control depends on, from the controller's own /diagnostics
+(recorded): the samples that reached it, the intervals between their stamps, its
+sensor-to-command delay; and the graph's CPU (``/proc``, composed layout) and the tracking
+against the offline lockstep run of the same files. The recorder's receive jitter is
+reported, not judged: the bags keep the header stamps. A lockstep run reports its speed
+(simulated s per wall s) and its bag against the offline run, sample by sample.
 
-With ``--clocks`` including ``lockstep`` (the default runs both), one more run per process
-layout puts every node in lockstep (use_sim_time, ``clock_mode: lockstep``, plant_sim's
-``lockstep_end_time`` at
-``--duration`` + 1 s, events executor) and prints ``real_time_factor`` (simulated s per wall s
-from plant_sim's first answered sample to its end of run, its own log line), the samples
-recorded, ``max_abs_dx_m`` and ``max_abs_du`` (the bag's measured positions and commands
-against :func:`~hydroservo_ros.experiment.runner.run_axis` of the same files, sample by
-sample) and the CPU per node over the run.
-
-``bench --ros --rig`` measures the rig path instead, over CAN in a private network
-namespace (:mod:`hydroservo_ros.experiment.rig_benchmark`: command frame rate and intervals
-from an independent bus listener, the bridge's counters and kernel drops, CPU per process,
-then a ``--burst`` of garbage frames); ``--duration`` is its window, the first of
-``--executors`` its nodes' executor.
+``--busy N`` runs N busy loops at the default scheduler beside the graph, ``--ros2-cli``
+calls ``ros2 node list`` and ``ros2 param get`` every second during each run: the machine a
+user has. ``bench --ros --rig`` measures the rig path over CAN instead
+(:mod:`hydroservo_ros.experiment.rig_benchmark`).
 
 The graph is private: a random ROS_DOMAIN_ID (101-232), discovery on localhost only, Fast
-DDS over shared memory (unless FASTDDS_BUILTIN_TRANSPORTS is set). Needs rclpy in the
-interpreter's environment (the ``ros`` extra or a sourced Jazzy); this module itself does
-not import it. The numbers depend on what else runs on the machine: the load average is
-printed with them.
+DDS over shared memory (unless FASTDDS_BUILTIN_TRANSPORTS is set). This module does not
+import rclpy; its children need it (the ``ros`` extra or a sourced Jazzy).
 """
 
 from __future__ import annotations
@@ -80,20 +48,20 @@ import json
 import os
 from pathlib import Path
 import random
+import shutil
 import signal
 import subprocess
 import sys
 import tempfile
+import threading
 import time
-from typing import Any
+from typing import Any, Callable
 
 from hydroservo_ros import graph, topics
 from hydroservo_ros.experiment import machine
 import numpy as np
+import yaml
 
-#: Node process name -> module of its console script.
-MODULES = {'recorder': 'recorder', 'plant_sim': 'plant_sim', 'reference': 'reference',
-           'linear_controller': 'linear_controller', 'smc_controller': 'smc_controller'}
 NS = 1_000_000_000
 CLK_TCK = os.sysconf('SC_CLK_TCK') if hasattr(os, 'sysconf') else 100
 
@@ -102,11 +70,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Declare the options of ``bench --ros`` (next to those of ``bench``)."""
     parser.add_argument('--ros', action='store_true',
                         help='measure the real-time ROS graph instead (needs rclpy)')
-    parser.add_argument('--realtime-priority', type=int, default=0, metavar='N',
+    parser.add_argument('--realtime-priority', type=int, default=None, metavar='N',
                         help="--ros: SCHED_FIFO priority (1-99) of the graph's nodes in the "
-                             'real-time runs (the recorder and lockstep runs: the default '
-                             'scheduler); needs root, CAP_SYS_NICE or an rtprio limit '
-                             '(default: 0, the default scheduler)')
+                             "real-time runs, 0: the default scheduler (default: the nodes' "
+                             'own, SCHED_FIFO 50 where the process may ask for it)')
     parser.add_argument('--cpu-affinity', default='', metavar='CPUS',
                         help="--ros: CPUs of the graph's processes (every thread; taskset -c "
                              "form, e.g. 1), their cpu_affinity parameter; '': every CPU "
@@ -114,7 +81,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--recorder-cpu-affinity', default='', metavar='CPUS',
                         help="--ros: CPUs of the recorder's threads, e.g. 0; '': every CPU "
                              '(default: %(default)r)')
-    parser.add_argument('--executors', default='events,single',
+    parser.add_argument('--executors', default='events',
                         help='--ros: executors to run, comma separated, from events and '
                              'single (default: %(default)s)')
     parser.add_argument('--rig', action='store_true',
@@ -125,11 +92,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--burst', type=int, default=10000, metavar='N',
                         help='--ros --rig: garbage frames sent after the window, 0: none '
                              '(default: %(default)s)')
-    parser.add_argument('--process', default='separate',
-                        help='--ros: process layouts to run, comma separated: separate (a '
-                             'process per node) and composed (plant_sim, reference and '
-                             'controller in one sim_graph process, one executor) '
+    parser.add_argument('--process', default='composed',
+                        help='--ros: process layouts to run, comma separated: composed (as '
+                             'sim.launch.py: plant_sim, reference(s) and controller(s) in one '
+                             'sim_graph process) and separate (a process per node) '
                              '(default: %(default)s)')
+    parser.add_argument('--axes', default='compression', choices=graph.AXIS_CHOICES,
+                        help='--ros: the axis driven, or both (a reference and a controller '
+                             'per axis) (default: %(default)s)')
     parser.add_argument('--clocks', default='realtime,lockstep',
                         help='--ros: clock modes to run, comma separated: realtime (once per '
                              'executor) and lockstep (/clock, events executor) '
@@ -137,9 +107,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--node-controller', choices=('smc', 'linear'), default='smc',
                         help='--ros: controller node, with its shipped parameter file '
                              '(default: %(default)s)')
+    parser.add_argument('--busy', type=int, default=0, metavar='N',
+                        help='--ros: N busy loops at the default scheduler beside the graph '
+                             'during each real-time run (default: %(default)s)')
+    parser.add_argument('--ros2-cli', action='store_true',
+                        help='--ros: call ros2 node list and ros2 param get every second '
+                             'during each real-time run (needs ros2cli)')
+    parser.add_argument('--json', default=None, metavar='FILE',
+                        help="--ros: write every figure as JSON to FILE ('-': stdout, the "
+                             'tables then go to stderr)')
     parser.add_argument('--keep', type=Path, default=None, metavar='DIR',
                         help="--ros: keep each run's bag and node logs in DIR/<run> "
-                             '(<executor>, lockstep_<executor>, composed_<executor>, ...; '
+                             '(composed_events, composed_lockstep_events, events, ...; '
                              'default: a temporary directory, removed)')
     parser.add_argument('--config-dir', type=Path, default=None,
                         help='--ros: directory of the parameter files (default: the shipped '
@@ -214,113 +193,204 @@ def _wait_for(proc: Process, text: str, timeout: float) -> None:
         time.sleep(0.1)
 
 
-def composed_argv(config: Path, controller: str, executor: str,
-                  extra_params: Path | None = None, priority: int = 0,
-                  cpu_affinity: str = '') -> list[str]:
-    """Return the sim_graph command of the graph ``run_graph`` runs as separate processes.
-
-    The same files and choices: the controller's variant and the reference's profile as its
-    files say (sim_graph, like sim.launch.py, applies its own); with ``extra_params`` (a
-    global parameter file whose section names plant_sim alone: its ``lockstep_end_time``)
-    the lockstep clock.
-    """
+def _choices(config: Path, controller: str) -> dict[str, str]:
+    """Return the graph choices the shipped files make: the law's variant, the profile."""
     from hydroservo_ros.params import read_ros_params
     node = f'{controller}_controller'
     law = read_ros_params(config / f'{node}.yaml', node)
     profile = read_ros_params(config / 'reference.yaml', 'reference').get('profile', {})
-    argv = [sys.executable, '-m', 'hydroservo_ros.nodes.sim_graph', '--controller', controller,
-            '--axis', 'compression', '--profile', str(profile.get('kind', 'sine')),
-            '--config-dir', str(config), '--executor', executor,
-            '--realtime-priority', str(priority), '--cpu-affinity', cpu_affinity]
+    choices = {'controller': controller, 'profile': str(profile.get('kind', 'sine'))}
     if 'variant' in law:
-        argv += ['--variant', str(law['variant'])]
-    if extra_params is None:
+        choices['variant'] = str(law['variant'])
+    return choices
+
+
+def node_argv(spec: graph.NodeSpec, work: Path, extra: dict[str, Any]) -> list[str]:
+    """Return the command of one node of ``spec`` with ``extra`` parameters applied last.
+
+    Parameter dicts go to a file in ``work`` under the node's name (rcl applies a file's
+    section of the node after ``/**``), so the node gets exactly what launch gives it.
+    """
+    args = ['--ros-args', '-r', f'__node:={spec.name}']
+    for index, params in enumerate(spec.parameters + ((extra,) if extra else ())):
+        if isinstance(params, dict):
+            path = work / f'{spec.name}_{index}.yaml'
+            path.write_text(yaml.safe_dump({spec.name: {'ros__parameters': params}}))
+            params = str(path)
+        args += ['--params-file', str(params)]
+    return [sys.executable, '-m', f'hydroservo_ros.nodes.{spec.executable}', *args]
+
+
+def composed_argv(config: Path, choices: dict[str, str], axes: str, executor: str,
+                  priority: int | None, cpu_affinity: str,
+                  lockstep_params: Path | None = None) -> list[str]:
+    """Return the sim_graph command of the graph (the launch file's composed layout)."""
+    argv = [sys.executable, '-m', 'hydroservo_ros.nodes.sim_graph', '--axis', axes,
+            '--config-dir', str(config), '--executor', executor,
+            '--cpu-affinity', cpu_affinity]
+    argv += [f'--{name}={value}' for name, value in choices.items()]
+    if priority is not None:
+        argv.append(f'--realtime-priority={priority}')
+    if lockstep_params is None:
         return argv
-    return argv + ['--clock', 'lockstep', '--ros-args', '--params-file', str(extra_params)]
+    return argv + ['--clock', 'lockstep', '--lockstep-wait-for', 'recorder', '--ros-args',
+                   '--params-file', str(lockstep_params)]
 
 
-def run_graph(config: Path, controller: str, executor: str, duration: float,
-              work: Path, lockstep: bool = False, process: str = 'separate',
-              priority: int = 0, cpu_affinity: str = '',
-              recorder_cpu_affinity: str = '') -> dict[str, Any]:
-    """Run the graph once; return the bag path, CPU per process and the exit codes.
+def controller_names(controller: str, axes: str) -> dict[str, str]:
+    """Return the controller node's name per axis driven (suffixed with two axes)."""
+    one = axes != 'both'
+    return {axis: f'{controller}_controller' + ('' if one else f'_{axis}')
+            for axis in ((axes,) if one else graph.AXES)}
 
-    With ``lockstep`` every node runs with use_sim_time and ``clock_mode: lockstep``; the run
-    lasts until plant_sim logs the end of ``duration`` s of simulated time (its
-    ``lockstep_end_time``), and its log line gives the speed. With ``process='composed'``
-    plant_sim, the controller and the reference are one process, ``sim_graph``
-    (:func:`composed_argv`). ``priority``: the graph's nodes' ``realtime_priority``
-    (SCHED_FIFO; the recorder keeps the default scheduler). ``cpu_affinity`` and
-    ``recorder_cpu_affinity``: the ``cpu_affinity`` parameter of the graph's nodes and of
-    the recorder ('': every CPU).
+
+@dataclasses.dataclass
+class GraphRun:
+    """How to run the graph once: the layout, the clock and what runs beside it."""
+
+    config: Path
+    controller: str
+    axes: str = 'compression'
+    executor: str = 'events'
+    process: str = 'composed'
+    lockstep: bool = False
+    duration: float = 20.0
+    priority: int | None = None
+    cpu_affinity: str = ''
+    recorder_cpu_affinity: str = ''
+    busy: int = 0
+    ros2_cli: bool = False
+
+
+def run_graph(plan: GraphRun, work: Path,
+              progress: Callable[[str], None] = lambda line: None) -> dict[str, Any]:
+    """Run the graph once; return the bag path, CPU per process, exit codes and logs.
+
+    In lockstep the run lasts until plant_sim logs the end of ``duration`` + 1 s of simulated
+    time (its ``lockstep_end_time``), and the bag starts at sample 0 (the recorder's
+    ``await_publishers``, plant_sim's ``lockstep_wait_for``).
     """
     env = _env()
     work.mkdir(parents=True, exist_ok=True)
     bag = work / 'bag'
-    node = f'{controller}_controller'
-    end_time = float(duration + 1.0)
-    files = {'recorder': ['recorder.yaml'], 'plant_sim': ['bench.yaml', 'plant_sim.yaml'],
-             node: [f'{node}.yaml'], 'reference': ['reference.yaml']}
-
-    def start(name: str, *extra: str) -> Process:
-        args = ['--ros-args']
-        for f in files[name]:
-            args += ['--params-file', str(config / f)]
-        args += ['-p', f'executor:={executor}', *extra]
-        if priority and name != 'recorder':
-            args += ['-p', f'realtime_priority:={priority}']
-        cpus = recorder_cpu_affinity if name == 'recorder' else cpu_affinity
-        if cpus:
-            args += ['-p', f'cpu_affinity:={cpus}']
-        if lockstep:
-            args += ['-p', 'use_sim_time:=true']
-            if name == 'recorder':
-                args += ['-p', f'await_publishers:={graph.recorder_awaits("compression")}']
-            else:
-                args += ['-p', 'clock_mode:=lockstep']
-            if name == 'plant_sim':
-                args += ['-p', 'lockstep_axes:=compression', '-p',
-                         f'lockstep_end_time:={end_time!r}', '-p', 'lockstep_wait_for:=recorder']
-        return Process(name, [sys.executable, '-m', f'hydroservo_ros.nodes.{MODULES[name]}',
-                              *args], work / f'{name}.log', env)
-
+    config = plan.config
+    clock = 'lockstep' if plan.lockstep else 'realtime'
+    end_time = float(plan.duration + 1.0)
+    choices = _choices(config, plan.controller)
+    spin = {'executor': plan.executor}
+    if plan.cpu_affinity:
+        spin['cpu_affinity'] = plan.cpu_affinity
+    if plan.priority is not None and not plan.lockstep:
+        spin['realtime_priority'] = plan.priority
+    plant_extra = ({'lockstep_end_time': end_time} if plan.lockstep else {})
+    recorder = {'output': str(bag), 'executor': plan.executor}
+    if plan.recorder_cpu_affinity:
+        recorder['cpu_affinity'] = plan.recorder_cpu_affinity
+    if plan.lockstep:
+        recorder.update(use_sim_time=True, await_publishers=graph.recorder_awaits(plan.axes))
     procs: dict[str, Process] = {}
+    beside: list[Process] = []
+    stop_cli = threading.Event()
+    cli: threading.Thread | None = None
+    names = controller_names(plan.controller, plan.axes)
+    cpu: dict[str, float] = {}
     try:
-        procs['recorder'] = start('recorder', '-p', f'output:={bag}')
+        progress('starting the recorder')
+        procs['recorder'] = Process('recorder', node_argv(graph.NodeSpec(
+            'recorder', 'recorder', (str(config / 'recorder.yaml'),)), work, recorder),
+            work / 'recorder.log', env)
         _wait_for(procs['recorder'], 'recording', 120.0)
-        if process == 'composed':
-            extra = work / 'plant_sim_lockstep.yaml' if lockstep else None
-            if extra is not None:
-                extra.write_text(f'plant_sim:\n  ros__parameters:\n    lockstep_end_time: '
-                                 f'{end_time!r}\n    lockstep_wait_for: recorder\n')
+        progress(f'starting the graph ({plan.process})')
+        if plan.process == 'composed':
+            extra = None
+            if plan.lockstep:
+                extra = work / 'plant_sim_lockstep.yaml'
+                extra.write_text(yaml.safe_dump({'plant_sim': {'ros__parameters': plant_extra}}))
             procs['sim_graph'] = Process('sim_graph', composed_argv(
-                config, controller, executor, extra, priority, cpu_affinity),
+                config, choices, plan.axes, plan.executor,
+                None if plan.lockstep else plan.priority, plan.cpu_affinity, extra),
                 work / 'sim_graph.log', env)
-            plant = controller_proc = reference = procs['sim_graph']
+            waits = [(procs['sim_graph'], f'controller on axis {axis}') for axis in names]
+            waits.append((procs['sim_graph'], 'profile time starts'))
         else:
-            plant = procs['plant_sim'] = start('plant_sim')
-            controller_proc = procs[node] = start(node)
-        _wait_for(controller_proc, 'controller on axis', 120.0)
-        if process != 'composed':
-            reference = procs['reference'] = start('reference')
-        # Not the controller's "control resumed": where the graph cannot keep its rate the
-        # timing monitor may hold the controller neutral from the start.
-        _wait_for(reference, 'profile time starts', 120.0)
+            specs = graph.sim_specs(config, axis=plan.axes, clock=clock,
+                                    wait_for='recorder' if plan.lockstep else '', **choices)
+            plant, rest = specs[0], specs[1:]
+            procs['plant_sim'] = Process('plant_sim', node_argv(plant, work, {
+                **spin, **plant_extra}), work / 'plant_sim.log', env)
+            controllers = [s for s in rest if s.executable != 'reference']
+            for spec in controllers:
+                procs[spec.name] = Process(spec.name, node_argv(spec, work, spin),
+                                           work / f'{spec.name}.log', env)
+            for spec in controllers:
+                _wait_for(procs[spec.name], 'controller on axis', 120.0)
+            waits = []
+            for spec in rest:
+                if spec.executable == 'reference':
+                    procs[spec.name] = Process(spec.name, node_argv(spec, work, spin),
+                                               work / f'{spec.name}.log', env)
+                    waits.append((procs[spec.name], 'profile time starts'))
+        for proc, text in waits:
+            _wait_for(proc, text, 120.0)
+        if not plan.lockstep:
+            beside = [Process(f'busy_{k}', [sys.executable, '-c', 'while True: pass'],
+                              work / f'busy_{k}.log', env) for k in range(plan.busy)]
+            if plan.ros2_cli:
+                cli = threading.Thread(target=_ros2_cli_loop, daemon=True,
+                                       args=(env, next(iter(names.values())), stop_cli,
+                                             work / 'ros2_cli.log'))
+                cli.start()
         cpu0 = {name: p.cpu_s() for name, p in procs.items()}
         t0 = time.monotonic()
-        if lockstep:
-            _wait_for(plant, 'lockstep: end of run', 60.0 + 60.0 * duration)
+        if plan.lockstep:
+            progress(f'running {end_time:g} s of simulated time in lockstep')
+            _wait_for(procs.get('sim_graph') or procs['plant_sim'], 'lockstep: end of run',
+                      60.0 + 60.0 * plan.duration)
         else:
-            time.sleep(duration + 1.0)
+            progress(f'running {plan.duration + 1.0:g} s in real time'
+                     + (f' beside {plan.busy} busy loop(s)' if plan.busy else '')
+                     + (', ros2 CLI calls every second' if plan.ros2_cli else ''))
+            time.sleep(plan.duration + 1.0)
         wall = time.monotonic() - t0
         cpu = {name: 100.0 * (p.cpu_s() - cpu0[name]) / wall for name, p in procs.items()}
     finally:
+        stop_cli.set()
+        if cli is not None:
+            cli.join(timeout=30.0)
+        for proc in beside:
+            proc.stop(timeout=5.0)
         codes = {}
-        for name in ('reference', node, 'plant_sim', 'sim_graph', 'recorder'):
-            if name in procs:
-                codes[name] = procs[name].stop()
-    return {'bag': bag, 'cpu_percent': cpu, 'exit_codes': codes,
-            'controller_log': controller_proc.output(), 'plant_log': plant.output()}
+        for name in reversed(list(procs)):      # the recorder last
+            codes[name] = procs[name].stop()
+    logs = {name: proc.output() for name, proc in procs.items()}
+    return {'bag': bag, 'cpu_percent': cpu, 'exit_codes': codes, 'logs': logs,
+            'controllers': names, 'scheduling': _scheduling_lines(logs)}
+
+
+def _ros2_cli_loop(env: dict[str, str], node: str, stop: threading.Event, log: Path) -> None:
+    """Call ``ros2 node list`` and ``ros2 param get`` once a second until ``stop``."""
+    ros2 = shutil.which('ros2') or str(Path(sys.executable).with_name('ros2'))
+    with open(log, 'w') as out:
+        while not stop.is_set():
+            for cmd in ([ros2, 'node', 'list', '--no-daemon'],
+                        [ros2, 'param', 'get', '--no-daemon', f'/{node}', 'stale_timeout']):
+                try:
+                    done = subprocess.run(cmd, env=env, capture_output=True, text=True,
+                                          timeout=30, stdin=subprocess.DEVNULL)
+                    out.write(f'{" ".join(cmd[1:3])}: rc {done.returncode}\n')
+                except (OSError, subprocess.TimeoutExpired) as exc:
+                    out.write(f'{" ".join(cmd[1:3])}: {exc}\n')
+            stop.wait(1.0)
+
+
+def _scheduling_lines(logs: dict[str, str]) -> dict[str, list[str]]:
+    """Return each process's ``scheduling:`` log lines (what it asked for and got)."""
+    out = {}
+    for name, text in logs.items():
+        lines = [line.split('scheduling: ', 1)[1] for line in text.splitlines()
+                 if 'scheduling: ' in line]
+        out[name] = lines
+    return out
 
 
 def _quantiles_ms(values: np.ndarray) -> dict[str, float]:
@@ -427,6 +497,9 @@ def analyze(bag: Path, axis: str, period: float, duration: float,
     grid = int(round(duration / period))
     rates = [float(v['achieved_rate_hz']) for v in plant if 'achieved_rate_hz' in v]
     answered = _answered_rate(own, own_times, int(pos[0, 1]), int(pos[-1, 1]))
+    intervals = [float(v['stamp_interval_p99_total_ms']) for v in own
+                 if 'stamp_interval_p99_total_ms' in v]
+    intervals = [v for v in intervals if np.isfinite(v)]
     return {
         'position': {
             'recorded': int(pos.shape[0]), 'grid': grid,
@@ -439,7 +512,9 @@ def analyze(bag: Path, axis: str, period: float, duration: float,
         'sensor_to_command_ms': _delays(own),
         'controller_samples': {
             'answered_rate_hz': answered,
-            'answered_of_grid': None if answered is None else answered * period},
+            'answered_of_grid': None if answered is None else answered * period,
+            # intervals between the stamps of the samples it received, since its start
+            'stamp_interval_p99_ms': intervals[-1] if intervals else None},
         'plant_sim': {'achieved_rate_hz_median': float(np.median(rates)) if rates else None,
                       'late_ticks_total': int(plant[-1]['late_ticks_total']) if plant else None},
     }
@@ -538,21 +613,28 @@ def _cases(args: argparse.Namespace) -> list[tuple[str, str, bool]]:
     def listed(text: str, option: str, allowed: tuple[str, ...]) -> list[str]:
         values = [v.strip() for v in text.split(',') if v.strip()]
         bad = sorted(set(values) - set(allowed))
-        if bad:
-            raise RuntimeError(f'{option}: unknown {", ".join(bad)} (allowed: '
-                               f'{", ".join(allowed)})')
+        if bad or not values:
+            raise RuntimeError(f'{option}: unknown {", ".join(bad) or "(none given)"} '
+                               f'(allowed: {", ".join(allowed)})')
         return values
     from hydroservo_ros.scheduling import check_realtime_priority, parse_cpu_list
     try:
-        check_realtime_priority(args.realtime_priority,
-                                f'--realtime-priority {args.realtime_priority}')
+        if args.realtime_priority is not None:
+            check_realtime_priority(args.realtime_priority,
+                                    f'--realtime-priority {args.realtime_priority}')
         for option in ('cpu_affinity', 'recorder_cpu_affinity'):
             value = getattr(args, option, '')
             parse_cpu_list(value, f'--{option.replace("_", "-")} {value!r}')
     except ValueError as exc:
         raise RuntimeError(str(exc)) from None
+    if args.busy < 0:
+        raise RuntimeError(f'--busy {args.busy}: allowed 0 or more busy loops')
+    if args.ros2_cli and not (shutil.which('ros2')
+                              or Path(sys.executable).with_name('ros2').exists()):
+        raise RuntimeError('--ros2-cli: no ros2 command here (ros2cli: a ROS install or '
+                           '../shared/ros2-jazzy/install.sh)')
     clocks = listed(args.clocks, '--clocks', ('realtime', 'lockstep'))
-    layouts = listed(args.process, '--process', ('separate', 'composed'))
+    layouts = listed(args.process, '--process', graph.PROCESSES)
     executors = listed(args.executors, '--executors', ('events', 'single'))
     cases = []
     for process in layouts:
@@ -568,57 +650,74 @@ def _work_name(process: str, executor: str, lockstep: bool) -> str:
     return name if process == 'separate' else f'{process}_{name}'
 
 
-def ros_benchmark(args: argparse.Namespace) -> dict[str, Any]:
-    """Run the graph with each executor and process layout; return the figures (module doc)."""
+def ros_benchmark(args: argparse.Namespace,
+                  report: Callable[[str], None] = lambda text: None) -> dict[str, Any]:
+    """Run the graph once per case; return the figures (module docstring).
+
+    Args:
+        args: The parsed options.
+        report: Called with the progress lines and each run's table as they come.
+    """
     from hydroservo_ros.model.parameters import default_config_path, load_bench
     config = args.config_dir or default_config_path().parent
     period = 1.0 / load_bench(config / 'bench.yaml').simulation.sensor_rate
-    axis = 'compression'
     load_before = os.getloadavg()
+    cases = _cases(args)
     probe = getattr(args, 'machine_probe', 0.0)
+    if probe > 0:
+        report(f"bench --ros: the machine's own 1 kHz wake-up latency ({probe:g} s)")
     machine_before = machine.wakeup_latency(probe, period) if probe > 0 else None
     runs = []
-    cases = _cases(args)
     with tempfile.TemporaryDirectory(prefix='hydroservo_bench_ros_') as tmp:
-        for process, executor, lockstep in cases:
-            work = (args.keep or Path(tmp)) / _work_name(process, executor, lockstep)
+        for number, (process, executor, lockstep) in enumerate(cases, 1):
+            name = _work_name(process, executor, lockstep)
+            work = (args.keep or Path(tmp)) / name
             if (work / 'bag').exists():
                 raise RuntimeError(f'{work / "bag"} exists: choose another --keep directory')
+            label = f'[{number}/{len(cases)}] {name}, axes {args.axes}'
+            plan = GraphRun(config, args.node_controller, args.axes, executor, process,
+                            lockstep, args.duration, args.realtime_priority,
+                            args.cpu_affinity, args.recorder_cpu_affinity,
+                            0 if lockstep else args.busy, args.ros2_cli and not lockstep)
             load = os.getloadavg()
-            priority = 0 if lockstep else args.realtime_priority
             times = machine.cpu_times()
-            cpus = {'cpu_affinity': getattr(args, 'cpu_affinity', ''),
-                    'recorder_cpu_affinity': getattr(args, 'recorder_cpu_affinity', '')}
-            run = run_graph(config, args.node_controller, executor, args.duration, work,
-                            lockstep, process, priority, **cpus)
+            run = run_graph(plan, work, lambda line: report(f'{label}: {line}'))
+            report(f'{label}: analysing the bag')
             cpu = run['cpu_percent']
-            common = {'process': process, 'executor': executor, 'realtime_priority': priority,
-                      **cpus,
-                      'cpu_percent': cpu,
-                      'cpu_percent_total': sum(cpu.values()),
+            common = {'name': name, 'process': process, 'executor': executor,
+                      'axes': args.axes, 'realtime_priority': args.realtime_priority,
+                      'scheduling': run['scheduling'], 'busy_loops': plan.busy,
+                      'ros2_cli': plan.ros2_cli, 'cpu_affinity': args.cpu_affinity,
+                      'recorder_cpu_affinity': args.recorder_cpu_affinity,
+                      'cpu_percent': cpu, 'cpu_percent_total': sum(cpu.values()),
                       'cpu_percent_graph': sum(v for k, v in cpu.items() if k != 'recorder'),
                       'exit_codes': run['exit_codes'],
                       'load_average_before': list(load),
                       'load_average_after': list(os.getloadavg()),
                       'cpu_steal_percent': machine.steal_percent(times, machine.cpu_times())}
-            if lockstep:
-                runs.append({'clock': 'lockstep', **common,
-                             **lockstep_figures(run['bag'], config, args.node_controller, axis,
-                                                period, run['plant_log'])})
-                continue
-            log = run['controller_log']
-            result = {'clock': 'realtime', **common,
-                      **analyze(run['bag'], axis, period, args.duration,
-                                f'{args.node_controller}_controller'),
-                      'controller': {'timing_neutral_lines': log.count('neutral command: timing'),
-                                     'neutral_lines': log.count('neutral command:')},
-                      'tracking': tracking(run['bag'], config, args.node_controller, axis,
-                                           period, args.duration)}
-            result['targets'] = targets(result)
+            plant_log = run['logs'].get('plant_sim') or run['logs']['sim_graph']
+            axes = {}
+            for axis, node in run['controllers'].items():
+                if lockstep:
+                    axes[axis] = lockstep_figures(run['bag'], config, args.node_controller,
+                                                  axis, period, plant_log)
+                    continue
+                log = run['logs'].get(node) or run['logs']['sim_graph']
+                axes[axis] = {**analyze(run['bag'], axis, period, args.duration, node),
+                              'controller': {
+                                  'timing_neutral_lines': log.count('neutral command: timing'),
+                                  'neutral_lines': log.count('neutral command:'),
+                                  'held_neutral_lines': log.count('valve held neutral for')},
+                              'tracking': tracking(run['bag'], config, args.node_controller,
+                                                   axis, period, args.duration)}
+            result = {'clock': 'lockstep' if lockstep else 'realtime', **common, 'axis': axes}
+            if not lockstep:
+                result['targets'] = targets(result)
             runs.append(result)
+            report(format_run(result))
     return {'benchmark': 'real-time ROS graph: recorder, plant_sim, '
-                         f'{args.node_controller}_controller, reference (sine)',
-            'axis': axis, 'duration_s': args.duration, 'sample_period_s': period,
+                         f'{args.node_controller}_controller, reference',
+            'axes': args.axes, 'duration_s': args.duration, 'sample_period_s': period,
             'cpu_count': os.cpu_count(), 'load_average_1min_before': load_before[0],
             'load_average_1min_after': os.getloadavg()[0],
             'machine_wakeup_latency_ms': {
@@ -627,53 +726,162 @@ def ros_benchmark(args: argparse.Namespace) -> dict[str, Any]:
             'runs': runs}
 
 
-#: The targets of issue 10 for the real-time 1 kHz graph (what :func:`targets` checks).
+#: The real-time targets, each judged per controlled axis (:func:`targets`): (label,
+#: threshold as printed).
 TARGETS = {
-    'delivered': 'at least 99 % of the samples of the grid reached the controller '
-                 '(controller_samples)',
-    'interval_p99': 'p99 of the sample interval below 1.5 ms (both from the stamps: samples '
-                    'missing, and from the recorder receive times: jitter)',
-    'delay': "the controller's sensor-to-command delay p99 below 1 ms, over every command "
-             'it computed since its start (p99_run; p99_max is the largest p99 of its '
-             '/diagnostics periods, a stricter figure)',
-    'cpu': 'plant_sim, reference and controller together below 100 % of one core',
-    'tracking': 'max |e| within 10 % of the offline lockstep run',
+    'delivered': ('samples at the controller', '>= 99 %'),
+    'interval_p99': ('controller sample interval p99 (stamps)', '<= 1.5 ms'),
+    'delay': ('sensor-to-command delay p99', '< 1 ms'),
+    'cpu': ('CPU of the composed graph', '< 100 % of a core'),
+    'tracking': ('max |e| against lockstep', '<= 1.10 x'),
 }
 
 
 def targets(run: dict[str, Any]) -> dict[str, bool | None]:
-    """Return, per target of :data:`TARGETS`, whether a real-time run met it (None: no data)."""
-    delay = run['sensor_to_command_ms']['p99_run']
+    """Return, per target of :data:`TARGETS`, whether a real-time run met it on every axis.
+
+    None: no data (e.g. a controller that never computed has no delay), or, for the CPU, a
+    layout of separate processes (reported, not judged: they run on both cores).
+    """
+    def all_axes(check: Callable[[dict[str, Any]], bool | None]) -> bool | None:
+        verdicts = [check(figures) for figures in run['axis'].values()]
+        if any(v is False for v in verdicts):
+            return False
+        return None if any(v is None for v in verdicts) else True
+
+    def delivered(f: dict[str, Any]) -> bool | None:
+        share = f['controller_samples']['answered_of_grid']
+        return None if share is None else share >= 0.99
+
+    def interval(f: dict[str, Any]) -> bool | None:
+        p99 = f['controller_samples']['stamp_interval_p99_ms']
+        return None if p99 is None else p99 <= 1.5
+
+    def delay(f: dict[str, Any]) -> bool | None:
+        p99 = f['sensor_to_command_ms']['p99_run']
+        return None if p99 is None else p99 < 1.0
+
     return {
-        'delivered': (None if run['controller_samples']['answered_of_grid'] is None
-                      else run['controller_samples']['answered_of_grid'] >= 0.99),
-        'interval_p99': max(run['position']['interval_from_receive_ms']['p99'],
-                            run['position']['interval_from_stamps_ms']['p99']) < 1.5,
-        'delay': None if delay is None else delay < 1.0,
-        'cpu': run['cpu_percent_graph'] < 100.0,
-        'tracking': run['tracking']['ratio_to_lockstep'] <= 1.10,
+        'delivered': all_axes(delivered),
+        'interval_p99': all_axes(interval),
+        'delay': all_axes(delay),
+        'cpu': run['cpu_percent_graph'] < 100.0 if run['process'] == 'composed' else None,
+        'tracking': all_axes(lambda f: f['tracking']['ratio_to_lockstep'] <= 1.10),
     }
 
 
+def _measured(key: str, run: dict[str, Any], figures: dict[str, Any]) -> str:
+    if key == 'cpu':
+        return f'{run["cpu_percent_graph"]:.0f} %'
+    value = {'delivered': lambda: figures['controller_samples']['answered_of_grid'],
+             'interval_p99': lambda: figures['controller_samples']['stamp_interval_p99_ms'],
+             'delay': lambda: figures['sensor_to_command_ms']['p99_run'],
+             'tracking': lambda: figures['tracking']['ratio_to_lockstep']}[key]()
+    if value is None:
+        return 'none'
+    return {'delivered': f'{100.0 * value:.2f} %', 'interval_p99': f'{value:.2f} ms',
+            'delay': f'{value:.2f} ms',
+            'tracking': f'{value:.2f} x ({figures["tracking"]["max_abs_error_mm"]:.2f} '
+                        'mm)'}[key]
+
+
+def _scheduling_text(run: dict[str, Any]) -> str:
+    lines = sorted({line for name, got in run['scheduling'].items() if name != 'recorder'
+                    for line in got if 'CPUs' not in line})
+    return '; '.join(lines) or 'default scheduler'
+
+
+def format_run(run: dict[str, Any]) -> str:
+    """Return the table of one run: each target per axis, measured, threshold, verdict."""
+    head = (f'{run["name"]} ({run["process"]}, {run["executor"]} executor, {run["clock"]}, '
+            f'axes {run["axes"]})')
+    beside = ([f'{run["busy_loops"]} busy loop(s)'] if run['busy_loops'] else []) + (
+        ['ros2 CLI calls'] if run['ros2_cli'] else [])
+    lines = [head, f'  scheduling of the graph: {_scheduling_text(run)}'
+             + (f'; beside it: {", ".join(beside)}' if beside else '')]
+    if run['clock'] == 'lockstep':
+        for axis, f in run['axis'].items():
+            rtf = f['real_time_factor']
+            lines.append(f'  {axis}: {rtf:.2f} simulated s per wall s, max |dx| '
+                         f'{f["max_abs_dx_m"]:.1e} m, max |du| {f["max_abs_du"]:.1e} '
+                         f'against the offline run, {f["samples_recorded"]} of '
+                         f'{f["samples_simulated"]} samples recorded' if rtf is not None
+                         else f'  {axis}: no end of run logged')
+        lines.append(f'  CPU: {_cpu_text(run)}')
+        return '\n'.join(lines)
+    verdicts = run['targets']
+    width = max(len(label) for label, _ in TARGETS.values()) + 2
+    lines.append(f'  {"target":<{width}}{"axis":<13}{"measured":<20}{"threshold":<19}verdict')
+    for key, (label, threshold) in TARGETS.items():
+        per_axis = [(axis, f) for axis, f in run['axis'].items()] if key != 'cpu' else [
+            ('graph', next(iter(run['axis'].values())))]
+        for axis, f in per_axis:
+            verdict = verdicts[key] if key == 'cpu' else targets(
+                {**run, 'axis': {axis: f}})[key]
+            text = {True: 'pass', False: 'FAIL', None: 'reported' if key == 'cpu' else 'no data'}
+            lines.append(f'  {label:<{width}}{axis:<13}{_measured(key, run, f):<20}'
+                         f'{threshold:<19}{text[verdict]}')
+    for axis, f in run['axis'].items():
+        lines.append(f'  reported, {axis}: recorder receive interval p99 '
+                     f'{f["position"]["interval_from_receive_ms"]["p99"]:.2f} ms, '
+                     f'{f["position"]["recorded_of_grid"] * 100:.2f} % of samples recorded, '
+                     f'timing trips {f["controller"]["timing_neutral_lines"]}, plant_sim '
+                     f'late ticks {f["plant_sim"]["late_ticks_total"]}')
+    lines.append(f'  CPU: {_cpu_text(run)}; load {run["load_average_before"][0]:.1f} -> '
+                 f'{run["load_average_after"][0]:.1f}')
+    judged = [v for v in verdicts.values() if v is not None]
+    met = sum(bool(v) for v in judged)
+    lines.append(f'  verdict: {"PASS" if met == len(judged) else "FAIL"} ({met} of '
+                 f'{len(judged)} targets met)')
+    return '\n'.join(lines)
+
+
+def _cpu_text(run: dict[str, Any]) -> str:
+    return ', '.join(f'{name} {value:.0f} %' for name, value in run['cpu_percent'].items())
+
+
+def summary(result: dict[str, Any]) -> str:
+    """Return the one verdict line over every real-time run."""
+    realtime = [r for r in result['runs'] if r['clock'] == 'realtime']
+    passed = [r for r in realtime if all(v is not False for v in r['targets'].values())]
+    if not realtime:
+        return 'bench --ros: no real-time run (--clocks lockstep)'
+    verdict = 'PASS' if len(passed) == len(realtime) else 'FAIL'
+    return (f'bench --ros: {verdict}: {len(passed)} of {len(realtime)} real-time runs met '
+            'every target')
+
+
 def run(args: argparse.Namespace) -> int:
-    """Print the JSON of :func:`ros_benchmark`; exit code 2 when the graph did not start."""
+    """Print the tables and the verdict (``--json``: the figures); 2 if the graph did not run."""
     if args.rig:
         from hydroservo_ros.experiment import rig_benchmark
         executor = next(e.strip() for e in args.executors.split(',') if e.strip())
         return rig_benchmark.main(['--seconds', f'{args.duration:g}', '--burst',
                                    str(args.burst), '--executor', executor]
                                   + (['--keep'] if args.keep else []))
+    to_stdout = args.json == '-'
+    out = sys.stderr if to_stdout else sys.stdout
+
+    def report(text: str) -> None:
+        print(text, file=out if '\n' in text else sys.stderr, flush=True)
     # The graph's processes run in sessions of their own (a terminal's Ctrl-C reaches only
     # this one, which stops them in order): a SIGTERM (timeout, a job runner) must stop them
     # too, through the same finally, not leave a 1 kHz graph running.
     previous = signal.signal(signal.SIGTERM, _terminated)
     try:
-        print(json.dumps(ros_benchmark(args), indent=2))
+        result = ros_benchmark(args, report)
     except RuntimeError as exc:
         print(f'bench --ros: {exc}', file=sys.stderr)
         return 2
     finally:
         signal.signal(signal.SIGTERM, previous)
+    print(summary(result), file=out, flush=True)
+    if args.json:
+        text = json.dumps(result, indent=2, default=str)
+        if to_stdout:
+            print(text)
+        else:
+            Path(args.json).write_text(text + '\n')
     return 0
 
 

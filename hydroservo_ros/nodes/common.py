@@ -367,13 +367,15 @@ def now_ns(node: Node) -> int:
 
     A node's clock is ROS time; while no /clock drives it (``use_sim_time`` false) that is
     rcl's system time, CLOCK_REALTIME, which ``time.time_ns()`` reads in 0.1 us, where
-    ``Clock.now()`` takes about 4 us with its Time object: nine calls a sample at 1 kHz
-    (issue 10). With simulated time active, the clock's own reading.
+    ``Clock.now()`` takes about 4 us with its Time object, at several calls a sample. With
+    simulated time active, the clock's own reading. A :class:`BenchNode` keeps whether
+    simulated time is active (``sim_time_active``), which asking the clock took 1-2 us.
     """
-    clock = node.get_clock()
-    if clock.clock_type is ClockType.ROS_TIME and not clock.ros_time_is_active:
-        return time.time_ns()
-    return clock.now().nanoseconds
+    active = getattr(node, 'sim_time_active', None)
+    if active is None:
+        clock = node.get_clock()
+        active = clock.clock_type is not ClockType.ROS_TIME or clock.ros_time_is_active
+    return node.get_clock().now().nanoseconds if active else time.time_ns()
 
 
 def set_stamp(stamp: Any, ns: int) -> None:
@@ -796,6 +798,13 @@ class BenchNode(Node):
         super().__init__(*args, **kwargs)
         self._warned_ns: dict[str, int] = {}
         self.decoders: dict[str, MessageDecoder] = {}
+        self.sim_time_active = self.get_clock().ros_time_is_active
+        self.add_post_set_parameters_callback(self._on_parameters_set)
+
+    def _on_parameters_set(self, parameters: list[Any]) -> None:
+        # rclpy's TimeSource switches the clock when use_sim_time changes (before this).
+        if any(p.name == 'use_sim_time' for p in parameters):
+            self.sim_time_active = self.get_clock().ros_time_is_active
 
     def create_decoded_subscription(self, msg_type: type, topic: str,
                                     callback: Callable[[Any], None], qos: QoSProfile) -> Any:
