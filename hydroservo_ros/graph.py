@@ -207,6 +207,25 @@ def with_scheduling(specs: list[NodeSpec], priority: int | None = None,
     return [NodeSpec(s.executable, s.name, s.parameters + (extra,)) for s in specs]
 
 
+def published_topics(specs: list[NodeSpec]) -> frozenset[str]:
+    """Return the 1 kHz topics the nodes of ``specs`` publish: what a composed process serves.
+
+    plant_sim every sensor topic of both axes, a reference its axis's reference, a controller
+    its axis's valve command (the axis is its parameter dict's ``axis``).
+    """
+    out: set[str] = set()
+    for spec in specs:
+        axis = next((p['axis'] for p in spec.parameters
+                     if isinstance(p, dict) and 'axis' in p), 'compression')
+        if spec.executable == 'plant_sim':
+            out.update(topics.sensor_topics(AXES))
+        elif spec.executable == 'reference':
+            out.add(topics.reference(axis))
+        elif spec.executable.endswith('_controller'):
+            out.add(topics.valve_cmd(axis))
+    return frozenset(out)
+
+
 def sim_specs(directory: str | os.PathLike, controller: str = 'smc', variant: str = 'sigmoid',
               axis: str = 'compression', profile: str = 'sine', clock: str = 'realtime',
               controller_params: str | os.PathLike = '', wait_for: str = '') -> list[NodeSpec]:

@@ -103,6 +103,7 @@ from typing import Any, Callable, Iterable, Mapping, Sequence
 from hydroservo_ros import messages, topics
 from hydroservo_ros.dds_profile import apply_default_profile
 from hydroservo_ros.model.measurement import AXES
+from hydroservo_ros.nodes import intra_process
 from hydroservo_ros.nodes.options import SPIN_READ_ONLY, SpinOptions
 from hydroservo_ros.params import from_flat, iter_specs, ParameterError, ParamSpec
 from hydroservo_ros.scheduling import (AffinityResult, format_cpu_list, guard_runaway,
@@ -791,8 +792,37 @@ class MessageDecoder:
         return msg
 
 
+class BytesPublisher:
+    """A publisher of a topic's CDR bytes that also delivers them in-process where served.
+
+    Args:
+        publisher: The rclpy publisher.
+        hub: The process's :class:`~hydroservo_ros.nodes.intra_process.IntraProcess`, or
+            None; the bytes reach its subscribers of the topic if it serves the topic.
+    """
+
+    def __init__(self, publisher: Any, hub: intra_process.IntraProcess | None) -> None:
+        self.publisher = publisher
+        self.topic_name = publisher.topic_name
+        self._hub = hub
+        served = hub is not None and self.topic_name in hub.served
+        self.publish: Callable[[Any], None] = self._both if served else publisher.publish
+
+    def _both(self, data: Any) -> None:
+        self.publisher.publish(data)
+        if not isinstance(data, (bytes, bytearray)):    # message_payload's fallback
+            from rclpy.serialization import serialize_message
+            data = serialize_message(data)
+        self._hub.deliver(self.topic_name, data)
+
+
 class BenchNode(Node):
-    """Base of the bench nodes: a shutdown hook, throttled warnings, decoded subscriptions."""
+    """Base of the bench nodes: a shutdown hook, throttled warnings, decoded subscriptions.
+
+    In a composed process with intra-process delivery (:mod:`hydroservo_ros.nodes.
+    intra_process`), the subscriptions of :meth:`create_decoded_subscription` and the
+    publishers of :meth:`create_bytes_publisher` on a served topic go through it.
+    """
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
@@ -800,6 +830,18 @@ class BenchNode(Node):
         self.decoders: dict[str, MessageDecoder] = {}
         self.sim_time_active = self.get_clock().ros_time_is_active
         self.add_post_set_parameters_callback(self._on_parameters_set)
+        self.intra_process = intra_process.current()
+
+    def create_bytes_publisher(self, msg_type: type, topic: str, qos: Any) -> BytesPublisher:
+        """Create a publisher of ``topic`` for CDR bytes (or messages), see the class doc."""
+        return BytesPublisher(self.create_publisher(msg_type, topic, qos), self.intra_process)
+
+    def destroy_subscription(self, subscription: Any) -> bool:
+        """Destroy a subscription, an in-process one included."""
+        if isinstance(subscription, intra_process.IntraProcessSubscription):
+            subscription.destroy()
+            return True
+        return super().destroy_subscription(subscription)
 
     def _on_parameters_set(self, parameters: list[Any]) -> None:
         # rclpy's TimeSource switches the clock when use_sim_time changes (before this).
@@ -828,6 +870,9 @@ class BenchNode(Node):
                                     f'rosbags nor rclpy read as {decoder.typename}: dropped')
                 return
             callback(msg)
+        hub = self.intra_process
+        if hub is not None and topic in hub.served:
+            return hub.subscribe(topic, on_serialized)
         return self.create_subscription(msg_type, topic, on_serialized, qos, raw=True)
 
     def on_shutdown(self) -> None:
@@ -1047,11 +1092,18 @@ def spin_until_stopped(nodes: Node | Sequence[Node], stop: threading.Event,
         for node in nodes:
             executor.add_node(node)
             added.append(node)
+        hub = intra_process.current()
+        if hub is not None:
+            logger.info(f'intra-process delivery of {len(hub.served)} topics published in '
+                        'this process (hydroservo_ros.nodes.intra_process)')
+            hub.bind(executor)      # and what the nodes published while they were built
         watcher.start()
         while context.ok() and not stop.is_set():
             executor.spin_until_future_complete(stopped, timeout_sec=STOP_POLL_PERIOD)
     finally:
         finished.set()
+        if intra_process.current() is not None:
+            intra_process.current().bind(None)
         for node in added:
             executor.remove_node(node)
         executor.shutdown(timeout_sec=0.0)

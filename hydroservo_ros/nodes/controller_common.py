@@ -195,7 +195,8 @@ class ControllerNode(BenchNode):
         self._command = message_payload(
             self, command_message(axis), bag.COMMAND, axis,
             lambda msg, stamp_ns, u: fill_command(msg, u, stamp_ns))
-        self._cmd_pub = self.create_publisher(JointState, topics.valve_cmd(axis), COMMAND_QOS)
+        self._cmd_pub = self.create_bytes_publisher(JointState, topics.valve_cmd(axis),
+                                                    COMMAND_QOS)
         self.create_decoded_subscription(JointState, topics.position(axis), self._on_position,
                                          SENSOR_QOS)
         self._channel_subscriptions: dict[int, Any] = {}

@@ -304,7 +304,7 @@ class PlantSimNode(BenchNode):
         # (publisher, payload of an AxisMeasurement and a stamp, axis, kind)
         self._out: list[tuple[Any, Callable[[Any, int], Any], str, str]] = []
         for msg_type, topic, axis, kind, msg in sensor_outputs():
-            self._out.append((self.create_publisher(msg_type, topic, SENSOR_QOS),
+            self._out.append((self.create_bytes_publisher(msg_type, topic, SENSOR_QOS),
                               self._payload(msg, kind, axis), axis, kind))
         self._lockstep = (LockstepDriver(self, options)
                           if options.clock_mode == 'lockstep' else None)

@@ -101,7 +101,8 @@ class ReferenceNode(BenchNode):
         self._payload = message_payload(
             self, JointState(header=Header(frame_id=''), name=[self.axis], position=[0.0],
                              velocity=[0.0], effort=[]), bag.REFERENCE, self.axis, fill_reference)
-        self._pub = self.create_publisher(JointState, topics.reference(self.axis), REFERENCE_QOS)
+        self._pub = self.create_bytes_publisher(JointState, topics.reference(self.axis),
+                                                REFERENCE_QOS)
         self._position_sub = None
         self._update_position_subscription()
         self._diagnostics = DiagnosticsPublisher(self)

@@ -61,6 +61,7 @@ import tempfile
 from typing import Any, Callable
 
 from hydroservo_ros import graph
+from hydroservo_ros.nodes import intra_process
 from hydroservo_ros.nodes.common import NodeFactory, run_nodes
 from hydroservo_ros.nodes.options import EXECUTORS
 from hydroservo_ros.params import ParameterError
@@ -105,6 +106,10 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument('--lockstep-wait-for', default='', metavar='NODES',
                    help="lockstep: plant_sim's lockstep_wait_for, the nodes (e.g. recorder) "
                         'that must subscribe to the positions before sample 0 (default: none)')
+    p.add_argument('--no-intra-process', action='store_true',
+                   help='take every message through DDS, also between the nodes of the '
+                        'process (default: the topics the process publishes are delivered '
+                        'in-process, hydroservo_ros.nodes.intra_process)')
     p.add_argument('--executor', choices=EXECUTORS, default=None,
                    help="the process's executor, set as every node's executor parameter "
                         "(default: the nodes' parameter files, events if they say nothing)")
@@ -181,15 +186,21 @@ def main(args: list[str] | None = None) -> int:
     options = parser().parse_args(remove_ros_args([PROG, *argv])[1:])
     with tempfile.TemporaryDirectory(prefix='hydroservo_sim_graph_') as tmp:
         try:
+            graph_specs = build_order(specs(options))
             nodes: list[NodeFactory] = [
                 (spec.name, factory(spec, node_cli_args(spec, Path(tmp))))
-                for spec in build_order(specs(options))]
+                for spec in graph_specs]
         except (ParameterError, ValueError, OSError) as exc:
             print(f'{PROG}: {exc}', file=sys.stderr)
             return 2
-        # args None: rclpy reads sys.argv (the global --ros-args) and run_nodes ignores the
-        # second SIGINT at exit, as every node's main does.
-        return run_nodes(nodes, None if args is None else [PROG, *argv])
+        if not options.no_intra_process:
+            intra_process.install(graph.published_topics(graph_specs))
+        try:
+            # args None: rclpy reads sys.argv (the global --ros-args) and run_nodes ignores
+            # the second SIGINT at exit, as every node's main does.
+            return run_nodes(nodes, None if args is None else [PROG, *argv])
+        finally:
+            intra_process.uninstall()
 
 
 if __name__ == '__main__':
