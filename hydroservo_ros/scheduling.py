@@ -295,6 +295,17 @@ RunawayReport = Callable[[str], None]
 _runaway: dict[str, str] = {}
 
 
+def describe_current() -> str:
+    """Return this thread's policy for a status report, e.g. ``SCHED_FIFO 50``, and a demotion."""
+    if not hasattr(os, 'sched_getscheduler'):
+        return 'unknown'
+    policy = os.sched_getscheduler(0)
+    text = (f'SCHED_FIFO {os.sched_getparam(0).sched_priority}' if policy == os.SCHED_FIFO
+            else 'default scheduler')
+    reason = runaway_demotion()
+    return f'{text} (demoted: {reason})' if reason else text
+
+
 def runaway_demotion() -> str:
     """Return why the process was put back under the default scheduler ('' if it was not)."""
     return _runaway.get('reason', '')

@@ -108,6 +108,7 @@ from hydroservo_ros.nodes.common import (BenchNode, command_message, COMMAND_QOS
                                          REFERENCE_QOS, SENSOR_QOS)
 from hydroservo_ros.nodes.options import (CONTROLLER_READ_ONLY, ControllerNodeOptions,
                                           LoopSpinOptions)
+from hydroservo_ros.scheduling import describe_current
 from sensor_msgs.msg import JointState
 
 #: Indices of the measurement channels (the order of AxisMeasurement after its stamp).
@@ -558,7 +559,7 @@ class ControllerNode(BenchNode):
         else:
             message = 'running'
         values = {'controller': self.controller.name, 'axis': self.axis,
-                  'neutral_for_s': f'{neutral_for:.3f}',
+                  'neutral_for_s': f'{neutral_for:.3f}', 'scheduling': describe_current(),
                   'fault_latched': str(self.controller.fault),
                   'last_command': f'{self._last_command:.6g}'}
         if self._blocked and is_timing_reason(self._reason):

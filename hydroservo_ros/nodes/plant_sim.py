@@ -85,6 +85,7 @@ from hydroservo_ros.nodes.common import (BenchNode, CLOCK_QOS, COMMAND_QOS, Comm
                                          sensor_outputs, SENSOR_QOS, SerializedSensor,
                                          set_stamp)
 from hydroservo_ros.nodes.options import LoopSpinOptions, PLANT_SIM_READ_ONLY, PlantSimOptions
+from hydroservo_ros.scheduling import describe_current
 
 NODE_NAME = PLANT_SIM
 
@@ -489,7 +490,7 @@ class PlantSimNode(BenchNode):
                 'worst_lag_s': f'{w.worst_lag_ns * 1e-9:.6f}',
                 'worst_lag_total_s': f'{total.worst_lag_ns * 1e-9:.6f}',
                 'skipped_time_total_s': f'{total.skipped_ns * 1e-9:.6f}',
-                'simulated_time_s': f'{sim_time:.3f}',
+                'simulated_time_s': f'{sim_time:.3f}', 'scheduling': describe_current(),
                 **{k: str(v) for k, v in self._command_clock.counts.items()}})]
         for axis in AXES:
             age = (t - self._command_ns[axis]) * 1e-9
