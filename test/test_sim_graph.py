@@ -130,7 +130,7 @@ def test_composed_graph_publishes_the_graph_and_stops_with_neutral_commands(proc
             # The first asks for SCHED_FIFO and one CPU (--realtime-priority, --cpu-affinity:
             # every node's parameter).
             extra = (('--realtime-priority', str(PRIORITY), '--cpu-affinity', str(PINNED))
-                     if index == 0 else ())
+                     if index == 0 else ('--realtime-priority', '0'))
             runs.append(Run(processes, domain, slow_config, executor, signum, *extra))
         assert spin_all(runs, lambda: all(r.commanding() for r in runs), 120.0), \
             [(r, r.proc.output()[-2000:]) for r in runs if not r.commanding()]

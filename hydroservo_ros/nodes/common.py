@@ -775,6 +775,16 @@ class MessageDecoder:
         self._refused = SerdeError
         self.fallbacks = 0
         self.dropped = 0
+        self._warm_up()
+
+    def _warm_up(self) -> None:
+        # rosbags writes the type's reader at its first message (20-30 ms): here, at the
+        # start-up, not in the first callback under SCHED_FIFO.
+        from rclpy.serialization import serialize_message
+        try:
+            self._deserialize(serialize_message(self.msg_type()), self.typename)
+        except Exception:  # noqa: BLE001 - only the side effect counts
+            pass
 
     def decode(self, raw: bytes) -> Any:
         """Return the message of ``raw`` (rosbags', or rclpy's), or None if it is unreadable."""
