@@ -37,6 +37,9 @@ from typing import Any, Callable
 
 #: A subscriber's callback: the message's CDR bytes.
 BytesCallback = Callable[[bytes], None]
+#: Messages of one topic a drain delivers at most, the newest: the depth of the topics'
+#: keep-last QoS (the sensor-data profile), as a DDS reader that fell behind would see them.
+DEPTH = 5
 
 _hub: IntraProcess | None = None
 
@@ -103,12 +106,26 @@ class IntraProcess:
     def _drain(self) -> None:
         self._pending = False
         queue, subscribers = self._queue, self._subscribers
-        for _ in range(len(queue)):
-            topic, data = queue.popleft()
+        batch = [queue.popleft() for _ in range(len(queue))]
+        if len(batch) > DEPTH:
+            batch = _newest(batch, DEPTH)
+        for topic, data in batch:
             for subscription in tuple(subscribers.get(topic, ())):
                 self.delivered += 1
                 subscription.callback(data)
         self.kick()
+
+
+def _newest(batch: list[tuple[str, bytes]], depth: int) -> list[tuple[str, bytes]]:
+    """Return ``batch`` without all but the newest ``depth`` messages of each topic."""
+    seen: dict[str, int] = {}
+    keep = []
+    for item in reversed(batch):
+        seen[item[0]] = seen.get(item[0], 0) + 1
+        if seen[item[0]] <= depth:
+            keep.append(item)
+    keep.reverse()
+    return keep
 
 
 def install(served: frozenset[str]) -> IntraProcess:

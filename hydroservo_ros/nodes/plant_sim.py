@@ -280,8 +280,12 @@ class PlantSimNode(BenchNode):
                                             on_change=self._on_change, spin=LoopSpinOptions)
         options, bench = self.param_groups.objects
         self.bench: BenchParams = bench
-        # Compile (numba) or load the cached kernels now, not in the first timer tick.
-        BenchPlant(bench).step(1.0 / bench.simulation.sensor_rate, {})
+        # Compile (numba) or load the cached kernels now, not in the first timer tick (under
+        # SCHED_FIFO the sensors' compile there ran 0.3-0.5 s without blocking); on a plant of
+        # its own, so that the noise sequence of the run starts at its seed.
+        warm_up = BenchPlant(bench)
+        warm_up.step(1.0 / bench.simulation.sensor_rate, {})
+        warm_up.measure()
         self.plant = BenchPlant(bench)
         self._options = options
         self._timeout_ns = int(options.command_timeout * NS_PER_S)
