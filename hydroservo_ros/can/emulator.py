@@ -66,7 +66,7 @@ import signal
 import sys
 import threading
 import time
-from typing import Protocol, Sequence
+from typing import Callable, Protocol, Sequence
 
 import can
 from hydroservo_ros.can.bridge import (BridgeParams, default_config_dir, load_bridge_params,
@@ -74,7 +74,9 @@ from hydroservo_ros.can.bridge import (BridgeParams, default_config_dir, load_br
 from hydroservo_ros.can.codec import BusMapping, FrameCodec, FrameStatus, load_database
 from hydroservo_ros.model.measurement import AXES, AxisMeasurement
 from hydroservo_ros.params import from_mapping, load_params, param, ParameterError
-from hydroservo_ros.scheduling import set_realtime_priority
+from hydroservo_ros.scheduling import (cpu_list_parameter, guard_runaway, parse_cpu_list,
+                                       reset_scheduling, set_cpu_affinity,
+                                       set_realtime_priority)
 import yaml
 
 NODE_NAME = 'rig_emulator'
@@ -103,6 +105,11 @@ class EmulatorParams:
         0, '-', 'as can_bridge (hydroservo_ros.scheduling)',
         'SCHED_FIFO priority of the emulator process (1-99), standing in for the ECU that '
         'keeps its frame times on the rig; 0: the default scheduler', low=0, high=99)
+    cpu_affinity: str = param(
+        '', '-', 'the rig ECU has a processor of its own',
+        "CPUs the emulator process runs on, in taskset -c form ('1', '0-1'); '': every CPU. "
+        'A core of its own keeps its frame times when the graph shares the machine',
+        check=cpu_list_parameter, allowed="CPUs of this machine in taskset -c form, or ''")
 
 
 def load_emulator_params(path: str | Path | None = None) -> EmulatorParams:
@@ -351,14 +358,20 @@ class RigEmulator:
 
     # -- real time ----------------------------------------------------------------------------
 
-    def run(self, duration: float | None = None) -> None:
+    def run(self, duration: float | None = None,
+            ready: Callable[[], None] | None = None) -> None:
         """Step in real time (``step_dt`` of plant time per ``step_dt`` of wall time).
 
         Args:
             duration: Wall time to run [s]; None until :meth:`stop` is called.
+            ready: Called after the first step (which may compile the plant: numba), just
+                before the real-time loop: where to ask for SCHED_FIFO, whose runaway limit
+                (:data:`hydroservo_ros.scheduling.RUNAWAY_LIMIT`) a compilation exceeds.
         """
         dt = self.params.step_dt
         self.step(dt)            # the first plant step may compile (numba): not real time yet
+        if ready is not None:
+            ready()
         start = time.monotonic()
         deadline = start
         while not self._stop_event.is_set():
@@ -499,6 +512,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--realtime-priority', type=int, metavar='N',
                         help='SCHED_FIFO priority of this process, 1-99, 0: the default '
                              'scheduler (default: realtime_priority of --config)')
+    parser.add_argument('--cpu-affinity', metavar='CPUS',
+                        help="CPUs of this process in taskset -c form, '': every CPU "
+                             '(default: cpu_affinity of --config)')
     parser.add_argument('--duration', type=float, help='seconds to run (default: until '
                         'SIGINT (Ctrl-C) or SIGTERM)')
 
@@ -532,9 +548,10 @@ def _run(args: argparse.Namespace, stop: _StopOnSignal) -> int:
             changes['dbc_file'] = str(Path(changes['dbc_file']).expanduser().resolve())
         bridge = dataclasses.replace(bridge, **changes)
         params = load_emulator_params(config)
-        if args.realtime_priority is not None:
-            params = from_mapping(EmulatorParams, {**dataclasses.asdict(params),
-                                                   'realtime_priority': args.realtime_priority})
+        changed = {k: v for k, v in (('realtime_priority', args.realtime_priority),
+                                     ('cpu_affinity', args.cpu_affinity)) if v is not None}
+        if changed:
+            params = from_mapping(EmulatorParams, {**dataclasses.asdict(params), **changed})
         plant = BenchPlant(load_bench(args.bench))
         if bridge.interface == 'udp_multicast':
             print('warning: udp_multicast sends IP datagrams; use it only inside a private '
@@ -555,17 +572,23 @@ def _run(args: argparse.Namespace, stop: _StopOnSignal) -> int:
         print(f'rig-emulator: {exc}', file=sys.stderr)
         return 2
     stop.attach(emulator)
-    scheduling = set_realtime_priority(params.realtime_priority)
-    if scheduling.priority:
-        print(f'rig-emulator scheduling: {scheduling.describe()}', flush=True,
-              file=sys.stdout if scheduling.applied else sys.stderr)
-    print(f'rig-emulator on {bridge.interface}:{bridge.channel} '
-          f'(command timeout {params.command_timeout:g} s)', flush=True)
+
+    def schedule() -> None:
+        guard_runaway(lambda line: print(f'rig-emulator {line}', file=sys.stderr, flush=True))
+        for what, result in (
+                ('scheduling', set_realtime_priority(params.realtime_priority)),
+                ('CPUs', set_cpu_affinity(parse_cpu_list(params.cpu_affinity)))):
+            if result.applied or result.error:
+                print(f'rig-emulator {what}: {result.describe()}', flush=True,
+                      file=sys.stdout if result.applied else sys.stderr)
+        print(f'rig-emulator on {bridge.interface}:{bridge.channel} '
+              f'(command timeout {params.command_timeout:g} s)', flush=True)
     try:
-        emulator.run(args.duration)
+        emulator.run(args.duration, ready=schedule)
     except KeyboardInterrupt:        # SIGINT before the handlers were installed
         pass
     finally:
+        reset_scheduling()       # the shutdown and the interpreter's exit need no deadline
         emulator.close()
     how = f' by {signal.Signals(stop.signum).name}' if stop.signum is not None else ''
     counts = ', '.join(f'{k}={v}' for k, v in sorted(emulator.counters.items()))
