@@ -207,6 +207,23 @@ def with_scheduling(specs: list[NodeSpec], priority: int | None = None,
     return [NodeSpec(s.executable, s.name, s.parameters + (extra,)) for s in specs]
 
 
+def at_sample_period(specs: list[NodeSpec], period: float) -> list[NodeSpec]:
+    """Return ``specs`` with the controllers discretized at ``period`` and references at 1/it.
+
+    The rig's samples come at the bridge's frame period (:mod:`hydroservo_ros.can.period`),
+    whatever the controller files say (their 1 ms is plant_sim's): set last, it wins.
+
+    Raises:
+        ValueError: a period that is not positive.
+    """
+    if not period > 0.0:
+        raise ValueError(f'sample period {period!r} s: must be positive')
+    extra = {'reference': {'rate': 1.0 / period}}
+    extra.update({f'{c}_controller': {'control_period': period} for c in CONTROLLERS})
+    return [NodeSpec(s.executable, s.name, s.parameters + (extra[s.executable],))
+            if s.executable in extra else s for s in specs]
+
+
 def sim_specs(directory: str | os.PathLike, controller: str = 'smc', variant: str = 'sigmoid',
               axis: str = 'compression', profile: str = 'sine', clock: str = 'realtime',
               controller_params: str | os.PathLike = '', wait_for: str = '') -> list[NodeSpec]:

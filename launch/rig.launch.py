@@ -29,15 +29,18 @@ plant_sim, plus:
   /can_bridge deactivate`` is not undone). With both false, drive it by hand:
   ``ros2 lifecycle set /can_bridge configure`` then ``activate``.
 
-The can_bridge node (hydroservo_ros/nodes/can_bridge.py) is written separately; until it is
-installed this launch file stops with an error saying so.
+The loop runs at the rig's rate: the controllers' ``control_period`` is the DBC cycle time
+of the position frames the bridge file maps (config/bench.dbc: 2 ms), and the reference
+publishes at that rate, whatever the controller and reference files say
+(:mod:`hydroservo_ros.can.period`); the launch logs the period and where it comes from.
 """
 
 import importlib.util
 import os
 
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, EmitEvent, OpaqueFunction, RegisterEventHandler
+from launch.actions import (DeclareLaunchArgument, EmitEvent, LogInfo, OpaqueFunction,
+                            RegisterEventHandler)
 from launch.events import matches_action
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import LifecycleNode
@@ -86,14 +89,32 @@ def bridge_parameters(context, params_file: str):
     return params
 
 
+def bridge_file(context, directory: str) -> str:
+    """Return the bridge's parameter file: ``bridge_params``, or the config directory's."""
+    return (LaunchConfiguration('bridge_params').perform(context).strip()
+            or os.path.join(directory, 'can_bridge.yaml'))
+
+
+def controller_specs(context, directory: str) -> tuple:
+    """Return the rig's period and the reference(s) and controller(s) at it (NodeSpecs)."""
+    from hydroservo_ros.can.period import rig_period
+    from hydroservo_ros.params import ParameterError
+    try:
+        period = rig_period(bridge_file(context, directory))
+    except ParameterError as exc:
+        raise RuntimeError(f'rig.launch.py: {exc}') from None
+    return period, sim.controller_specs(context, directory, period.period)
+
+
+def controller_actions(context, directory: str) -> list:
+    """Return the period's log line, the reference(s) and the controller(s) at that period."""
+    period, specs = controller_specs(context, directory)
+    return [LogInfo(msg=f'rig: {period.describe()}')] + sim.spec_nodes(specs)
+
+
 def bridge_actions(context, directory: str) -> list:
     """Return the can_bridge lifecycle node and its configure/activate transitions."""
-    if importlib.util.find_spec('hydroservo_ros.nodes.can_bridge') is None:
-        raise RuntimeError('the can_bridge node (hydroservo_ros/nodes/can_bridge.py) is not '
-                           'installed yet: rig.launch.py cannot start the CAN bridge; use '
-                           'sim.launch.py for the simulated bench')
-    params_file = (LaunchConfiguration('bridge_params').perform(context).strip()
-                   or os.path.join(directory, 'can_bridge.yaml'))
+    params_file = bridge_file(context, directory)
     bridge = LifecycleNode(package=sim.PACKAGE, executable='can_bridge', name='can_bridge',
                            namespace='', output='screen',
                            parameters=[bridge_parameters(context, params_file)])
@@ -115,7 +136,7 @@ def bridge_actions(context, directory: str) -> list:
 def _setup(context, *args, **kwargs) -> list:
     directory = sim.config_dir(LaunchConfiguration('config_dir').perform(context).strip())
     return (sim.recording_actions(context, directory) + bridge_actions(context, directory)
-            + sim.controller_actions(context, directory))
+            + controller_actions(context, directory))
 
 
 def generate_launch_description() -> LaunchDescription:

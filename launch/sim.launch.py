@@ -208,12 +208,18 @@ def spec_nodes(specs) -> list:
             for spec in specs]
 
 
-def controller_actions(context, directory: str) -> list:
-    """Return the reference(s) and controller(s) alone (rig.launch.py: the bus is the plant)."""
-    choices = graph_choices(context)
-    return spec_nodes(graph.with_scheduling(graph.controller_specs(
-        directory, controller_params=controller_params(context), **choices),
-        realtime_priority(context), cpu_affinity(context)))
+def controller_specs(context, directory: str, period: float | None = None) -> list:
+    """Return the reference(s) and controller(s) alone (rig.launch.py: the bus is the plant).
+
+    As :class:`hydroservo_ros.graph.NodeSpec`; with ``period`` [s] the controllers are
+    discretized at it and the references publish at its rate
+    (:func:`hydroservo_ros.graph.at_sample_period`).
+    """
+    specs = graph.controller_specs(directory, controller_params=controller_params(context),
+                                   **graph_choices(context))
+    if period is not None:
+        specs = graph.at_sample_period(specs, period)
+    return graph.with_scheduling(specs, realtime_priority(context), cpu_affinity(context))
 
 
 def graph_actions(context, directory: str) -> list:
