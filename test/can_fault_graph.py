@@ -26,9 +26,10 @@ writes every valve command frame and every compression sensor frame as ``time id
 ``CLOCK_REALTIME``). The injector stamps each fault with :func:`time.time` (the same
 clock) just before it acts, so latencies are the difference of the two.
 
-``run`` starts the rig emulator, the can_bridge node (configured and activated through its
-lifecycle services), smc_controller and reference (shipped parameter files) as real
-processes on real rclpy, waits until valve commands flow, then injects the faults in order,
+``run`` starts the rig emulator (on a core of its own, :data:`RIG_CPUS`), the can_bridge node
+(configured and activated through its lifecycle services), smc_controller and reference
+(shipped parameter files, at the DBC's period as rig.launch.py runs them:
+:mod:`hydroservo_ros.can.period`) as real processes on real rclpy, waits until valve commands flow, then injects the faults in order,
 each after control has come back from the one before (see :data:`FAULTS`), stops every
 process and writes ``OUT_DIR/result.json``: per fault its instants and what the injector
 saw, the exit codes, the log files, the bridge's /diagnostics counters and the load. It
@@ -55,13 +56,9 @@ UNKNOWN_ID = 0x7E5
 FAULTS = ('garbage', 'controller_stopped', 'controller_killed', 'lifecycle', 'route_removed',
           'rig_killed', 'bridge_sigterm', 'bridge_sigint')
 ROUTE = ('224.0.0.0/4', 'dev', 'lo')
-#: The rig's sensor frames and the control loop run at 100 Hz, not at the DBC's 500 Hz: the
-#: whole graph at 500 Hz (rig plant, reference at 1 kHz, bridge, controller, listener) needs
-#: more than the two cores of CI, and the controller's timing monitor then holds the valves
-#: neutral most of the time. The bridge keeps its shipped 500 Hz command frames
-#: (command_timeout 0.05 s, sensor_timeout 0.1 s): the criteria are on those.
-SENSOR_RATE = 100.0          # Hz
-CONTROL_PERIOD = 1.0 / SENSOR_RATE
+#: CPUs of the rig emulator, the stand-in for the rig's ECU: a core of its own (its
+#: ``cpu_affinity``), as the ECU has, beside the graph's four SCHED_FIFO processes.
+RIG_CPUS = '1'
 SO_RCVBUFFORCE = 33          # linux/asm-generic/socket.h (the socket module lacks it)
 
 
@@ -164,6 +161,7 @@ class Graph:
 
     def __init__(self, group: str, out: Path) -> None:
         import yaml
+        from hydroservo_ros.can.period import rig_period
         from ros_harness import CONFIG
         self.group = group
         self.out = out
@@ -173,11 +171,13 @@ class Graph:
         doc['can_bridge']['ros__parameters'].update(
             interface='udp_multicast', channel=group,
             dbc_file=str(CONFIG / 'bench.dbc'))
-        doc['rig_emulator']['ros__parameters'].update(sensor_rate_hz=SENSOR_RATE)
+        doc['rig_emulator']['ros__parameters'].update(cpu_affinity=RIG_CPUS)
         self.params = out / 'can_bridge.yaml'
         self.params.write_text(yaml.safe_dump(doc, sort_keys=False))
+        # The loop at the DBC's rate, as rig.launch.py sets it (hydroservo_ros.can.period).
+        self.period = rig_period(self.params)
         doc = yaml.safe_load((CONFIG / 'reference.yaml').read_text())
-        doc['reference']['ros__parameters'].update(rate=SENSOR_RATE)
+        doc['reference']['ros__parameters'].update(rate=self.period.rate)
         self.reference = out / 'reference.yaml'
         self.reference.write_text(yaml.safe_dump(doc, sort_keys=False))
         self.procs: dict[str, list[Any]] = {}
@@ -221,7 +221,8 @@ class Graph:
         """Start smc_controller with the shipped file, discretized at the rig's frame period."""
         return self.start('smc_controller', [
             'smc_controller', '--ros-args', '--params-file',
-            str(self.config / 'smc_controller.yaml'), '-p', f'control_period:={CONTROL_PERIOD}'])
+            str(self.config / 'smc_controller.yaml'), '-p',
+            f'control_period:={self.period.period}'])
 
     def bring_up_bridge(self, timeout: float = 60.0) -> bool:
         """Configure and activate the current can_bridge through its lifecycle services."""
@@ -342,10 +343,13 @@ class Graph:
         self.start('reference', ['reference', '--ros-args', '--params-file',
                                  str(self.reference)])
         import hydroservo_ros
+        from std_msgs.msg import String
         out['package'] = hydroservo_ros.__file__
+        out['period'] = self.period.period
         self.ros = RosGraph()
         try:
             self.diagnostics = self.ros.collect(topics.DIAGNOSTICS, DiagnosticArray)
+            configs = self.ros.collect(topics.CONFIG, String)
             out['bridge_up'] = self.bring_up_bridge()
             out['startup'] = time.time() - t0
             waited = self.wait_control(t0, 60.0, hold=0.5)
@@ -356,6 +360,7 @@ class Graph:
             start = time.time()
             self.spin(2.0)
             out['steady'] = {'t0': start, 't1': time.time(), 'load': os.getloadavg()}
+            out['configs'] = [msg.data for msg in configs]
             self.faults()
         finally:
             self.shutdown(listener)

@@ -58,9 +58,12 @@ neutral frames come 40-47 ms after the fault (bound 54 ms). The steady command r
 be within MIN_FLOW of the configured one. The report says which of the issue's bounds a run
 missed.
 
-The loop runs at 100 Hz (rig sensor frames, controller, reference) while the bridge sends its
-command frames at the shipped 500 Hz: see can_fault_graph.SENSOR_RATE. A failure prints the
-measured table: latency, frames after the fault, recovery and load, per fault.
+The loop runs at the DBC's rates, as rig.launch.py runs it: the rig's sensor frames and the
+bridge's command frames every 2 ms, the controller's control_period and the reference's rate
+from the position frames' cycle time (hydroservo_ros.can.period); the rig emulator, standing in
+for the rig's ECU, on a core of its own (can_bridge.yaml ``cpu_affinity``), beside can_bridge,
+smc_controller and reference, all four under SCHED_FIFO 50. A failure prints the measured
+table: latency, frames after the fault, recovery and load, per fault.
 """
 
 from __future__ import annotations
@@ -97,6 +100,8 @@ BOUNDS = {'controller_stopped': WATCHDOG_BOUND, 'controller_killed': WATCHDOG_BO
 #: Smallest steady command frame rate, as a fraction of the configured one (the bridge under
 #: SCHED_FIFO: 499.96 Hz beside two busy loops).
 MIN_FLOW = 0.9
+#: Largest relative difference of the median sensor frame interval from the period.
+PERIOD_TOLERANCE = 0.05
 #: Smallest command frame rate during the garbage burst, as a fraction of the steady rate
 #: (CI, on a slow machine: 393 against 473 Hz, 0.83; quiet runs 0.95-1.0).
 GARBAGE_RATE_RATIO = 0.7
@@ -383,6 +388,27 @@ def test_route_removed_reports_reconnecting_and_restarts_neutral(suite):
     assert any('bus RECONNECTING' in message for message in rec['diagnostics']), \
         (rec['diagnostics'], suite['report'])
     assert m['first_after_clear'] == 0.0, suite['report']
+
+
+def test_the_loop_runs_at_the_dbc_period(suite):
+    # rig.launch.py's period (the position frames' GenMsgCycleTime), the shipped 2 ms; the
+    # emulator's frames came at it, the controller was discretized with it, and the
+    # reference published at its rate.
+    import yaml
+    from hydroservo_ros.can.period import rig_period
+    result, frames = suite['result'], suite['frames']
+    period = rig_period(ROOT / 'config' / 'can_bridge.yaml').period
+    assert result['period'] == pytest.approx(period) == pytest.approx(PERIOD)
+    t0, t1 = result['steady']['t0'], result['steady']['t1']
+    sensors = [t for t in frames.sensors if t0 <= t <= t1]
+    median = sorted(b - a for a, b in zip(sensors, sensors[1:]))[len(sensors) // 2]
+    assert median == pytest.approx(period, rel=PERIOD_TOLERANCE), suite['report']
+    configs = [yaml.safe_load(text) for text in result['configs']]
+    assert [c['control_period'] for c in configs if c['node'] == '/smc_controller'] == \
+        [pytest.approx(period)], result['configs']
+    procs = {p['name']: p for p in result['processes']}
+    assert f'at {1.0 / period:g} Hz' in Path(procs['reference']['log']).read_text()
+    assert 'rig-emulator CPUs: CPUs 1 for ' in Path(procs['rig']['log']).read_text()
 
 
 def test_exit_codes_and_logs(suite):
