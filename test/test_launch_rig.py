@@ -23,18 +23,20 @@ recorder) run in a private network namespace that this test creates, with python
 The namespace is deleted in the fixture's teardown; the test skips where ``ip netns add``
 fails (needs root) or python-can's multicast extra (msgpack) is missing.
 
-The sine is started by ``ros2 param set`` once control runs, and the loop runs at 50 Hz, as
-in test_launch_sim.py (the emulator's sensor frames, the
-controller's period; the bridge's command frames at 100 Hz). After Ctrl-C: ros2 launch and the
-emulator exit 0, every node reports a clean exit, nothing printed a traceback, and the
-recorded tracking is compared loosely with the lockstep run of the same law and period:
-the path has more delay than plant_sim's (the bridge publishes a sample and forwards a command
-at its next 10 ms tick, the emulator applies a command when its frame arrives) and the CAN
-signals are scaled integers. Measured under load (load average 17, 249 of 250 samples): max
-|e| 19.7 mm against 5.2 mm lockstep (x3.8), RMS 6.4 mm against 3.2 mm (x2.0). So: max |e|
-within 1/2 and 7 times, RMS within 1/2 and 5 times the lockstep value, at least 40 % of the
-samples, the measured position spanning 80-150 % of the reference's span. No control (span
-0) or an unstable loop (x30) fail.
+The loop runs at the DBC's rates, as the launch sets them: the emulator's sensor frames and
+the bridge's command frames every 2 ms (the shipped bridge file), and the launch gives the
+controller ``control_period`` 2 ms and the reference 500 Hz from the position frames' cycle
+time, although the config directory's controller and reference files say plant_sim's 1 ms and
+1 kHz; the bag's recorded control period must be the DBC's. The rig emulator, standing in
+for the rig's ECU, runs on a core of its own (``--cpu-affinity 1``). The sine is started by
+``ros2 param set`` once control runs. After Ctrl-C: ros2 launch and the emulator exit 0, every
+node reports a clean exit, nothing printed a traceback, and the recorded tracking is compared
+loosely with the lockstep run of the same law and period: the path has more delay than
+plant_sim's (the emulator applies a command when its frame arrives, the bridge forwards it at
+its next 2 ms tick) and the CAN signals are scaled integers. So: max |e| within 1/2 and 7
+times, RMS within 1/2 and 5 times the lockstep value, at least 40 % of the samples, the
+measured position spanning 80-150 % of the reference's span. No control (span 0) or an
+unstable loop (x30) fail.
 
 Needs can_bridge on the shared shutdown path of the nodes (``common.run``): with rclpy's own
 signal handler a second SIGINT (Ctrl-C reaches every node, then launch sends its own) ends its
@@ -58,8 +60,8 @@ import yaml  # noqa: E402
 pytestmark = pytest.mark.slow
 
 GROUP = '239.74.163.3'      # IPv4 administratively scoped group, inside the namespace only
-RATE = 50.0                 # Hz: emulator sensor frames, control period 1 / RATE
-COMMAND_RATE = 100.0        # Hz: the bridge's tick (sensor publishing, command frames)
+FILE_RATE = 1000.0          # Hz: plant_sim's, in the config directory's controller files
+RIG_CPUS = '1'              # the rig emulator's core
 SINE = 5.0                  # s of the sine compared
 START_DELAY = 1.0           # s, profile.start_delay of config/reference.yaml
 MAX_RATIO = (1 / 2, 7.0)
@@ -67,7 +69,7 @@ RMS_RATIO = (1 / 2, 5.0)
 
 
 def _bridge_config(config: Path) -> Path:
-    """Set the test's rates in can_bridge.yaml of ``config``.
+    """Check that can_bridge.yaml of ``config`` is the shipped one (bus, rates); return it.
 
     The bus stays the shipped one (socketcan can0, absent in the namespace): the emulator's
     ``--interface``/``--channel`` and the launch's ``interface:=``/``channel:=`` point both
@@ -77,19 +79,21 @@ def _bridge_config(config: Path) -> Path:
     doc = yaml.safe_load(path.read_text())
     bridge = doc['can_bridge']['ros__parameters']
     assert (bridge['interface'], bridge['channel']) == ('socketcan', 'can0')
-    bridge.update(command_rate_hz=COMMAND_RATE, command_timeout=0.2, sensor_timeout=0.3)
-    doc['rig_emulator']['ros__parameters'].update(sensor_rate_hz=RATE, command_timeout=0.3)
-    path.write_text(yaml.safe_dump(doc, sort_keys=False))
+    assert doc['rig_emulator']['ros__parameters']['sensor_rate_hz'] == 0.0   # the DBC's
     return path
 
 
 def test_rig_launch_closes_the_loop_over_can(ros_package, ros2_cli, processes, tmp_path, netns):
-    config = write_config(tmp_path / 'config', RATE, 100.0, 0.2)
+    from hydroservo_ros.can.period import rig_period
+    config = write_config(tmp_path / 'config', FILE_RATE, FILE_RATE, 0.05)
     bridge_params = _bridge_config(config)
+    period = rig_period(bridge_params).period
+    assert period == pytest.approx(0.002) and period != pytest.approx(1.0 / FILE_RATE)
     prefix = ('ip', 'netns', 'exec', netns)
     rig = processes([*prefix, sys.executable, '-m', 'hydroservo_ros', 'rig-emulator',
                      '--config', str(bridge_params), '--bench', str(config / 'bench.yaml'),
-                     '--interface', 'udp_multicast', '--channel', GROUP])
+                     '--interface', 'udp_multicast', '--channel', GROUP,
+                     '--cpu-affinity', RIG_CPUS])
     assert rig.wait_for_output('rig-emulator on', timeout=120.0), rig.output()
     bag = tmp_path / 'bag'
     run = LaunchRun(processes, 'rig.launch.py', {
@@ -98,6 +102,7 @@ def test_rig_launch_closes_the_loop_over_can(ros_package, ros2_cli, processes, t
         'bridge_params': str(bridge_params), 'interface': 'udp_multicast',
         'channel': GROUP}, prefix=prefix)
     run.wait_for('control resumed', timeout=240.0)
+    assert f'rig: control period {period * 1e3:g} ms' in run.output(), run.output()[-4000:]
     ready = time.monotonic()
     restarted = run.start_profile('sine')
     set_at = time.monotonic()
@@ -114,11 +119,11 @@ def test_rig_launch_closes_the_loop_over_can(ros_package, ros2_cli, processes, t
     assert rig_code == 0, rig_out
     assert 'rig-emulator stopped' in rig_out and 'Traceback' not in rig_out, rig_out
 
-    cmp = compare_with_lockstep(bag, config, 'smc', 'compression', 1.0 / RATE, SINE, restarted)
+    cmp = compare_with_lockstep(bag, config, 'smc', 'compression', period, SINE, restarted)
     print(f'\nsmc on compression over CAN: {cmp.summary()}; {timing}\n'
           f'{rig_out.strip()[-300:]}')
     assert cmp.controller == CATALOG['smc']
-    assert cmp.control_period == pytest.approx(1.0 / RATE)
+    assert cmp.control_period == pytest.approx(period)      # the DBC's, not the file's
     assert cmp.samples >= 0.4 * cmp.expected_samples, cmp.summary()
     assert 0.8 <= cmp.position_span <= 1.5, cmp.summary()
     for key, (low, high) in (('max_abs_error_m', MAX_RATIO), ('rms_error_m', RMS_RATIO)):
