@@ -85,5 +85,5 @@ rig_emulator:
     sensor_rate_hz: 0.0           # Hz for every sensor frame; 0.0 = GenMsgCycleTime of the DBC
     status_rate_hz: 50.0          # Hz, rig status / heartbeat frame
     realtime_priority: 50         # SCHED_FIFO, as the bridge: the emulated ECU keeps its 2 ms
-    cpu_affinity: ''              # CPUs (taskset -c form); a core of its own, as the rig's ECU
-                                  # has: '1' with the graph on 0 (docs/can.md#rate-of-the-loop)
+    cpu_affinity: ''              # CPUs (taskset -c form); '1': a core of its own, as the
+                                  # rig's ECU has (docs/can.md#rate-of-the-loop)
