@@ -147,3 +147,15 @@ def test_rig_launch_runs_the_controller_at_the_dbc_period(tmp_path, cycle):
     assert len(log) == 1
     assert f'control period {expected * 1e3:g} ms' in ''.join(
         part.perform(context) for part in log[0].msg)
+
+
+def test_a_controller_period_the_samples_do_not_have_is_named():
+    from hydroservo_ros.control.timing import PERIOD_SAMPLES, period_mismatch
+    every_2ms = [2_000_000] * PERIOD_SAMPLES
+    text = period_mismatch(every_2ms, 1.0e-3)
+    assert 'position samples every 2 ms' in text and 'control_period 1 ms' in text
+    assert period_mismatch(every_2ms, 2.0e-3) == ''
+    # jitter and a few lost samples do not make another period of it
+    jittered = [1_900_000, 2_100_000] * (PERIOD_SAMPLES // 2 - 2) + [4_000_000] * 4
+    assert period_mismatch(jittered, 2.0e-3) == ''
+    assert period_mismatch(every_2ms[:-1], 1.0e-3) == ''     # too few to judge

@@ -53,7 +53,7 @@ from __future__ import annotations
 from collections import deque
 from dataclasses import dataclass
 import math
-from typing import Callable
+from typing import Callable, Sequence
 
 #: The quantile the interval and delay limits apply to: more than this fraction of the
 #: window's values above a limit trips.
@@ -192,6 +192,32 @@ class TimingMonitor:
         """Return the ``q`` quantile (nearest rank) of the values [s]."""
         ordered = sorted(v for _, v in values)
         return ordered[max(0, min(len(ordered) - 1, int(math.ceil(q * len(ordered))) - 1))] * 1e-9
+
+
+#: A median sample interval further than this (relative) from ``control_period`` is another
+#: loop than the law's: the controller node warns (:func:`period_mismatch`).
+PERIOD_TOLERANCE = 0.2
+#: Stamp intervals, the last ones, :func:`period_mismatch` takes the median of.
+PERIOD_SAMPLES = 64
+
+
+def period_mismatch(intervals_ns: Sequence[int], control_period: float) -> str:
+    """Return why the samples' stamps say another period than ``control_period`` ('' if not).
+
+    '' while their median interval is within :data:`PERIOD_TOLERANCE` of it, or with fewer
+    than :data:`PERIOD_SAMPLES` intervals. The monitor does not catch this: samples every 2 ms
+    under a law discretized for 1 ms (plant_sim's period on the rig's 2 ms frames) stay inside
+    its 3-period limit, and the loop runs at half the rate its gains were made for.
+    """
+    if len(intervals_ns) < PERIOD_SAMPLES:
+        return ''
+    median = sorted(intervals_ns)[len(intervals_ns) // 2] * 1e-9
+    if abs(median - control_period) <= PERIOD_TOLERANCE * control_period:
+        return ''
+    return (f'position samples every {median * 1e3:.3g} ms (median of the last '
+            f'{len(intervals_ns)} stamp intervals), control_period {control_period * 1e3:g} ms:'
+            ' the law is discretized for another period; set control_period to the sample '
+            'period (rig.launch.py takes it from the DBC)')
 
 
 class DelayHistogram:

@@ -65,6 +65,10 @@ TimingMonitor` watches the receive times of the position samples and the sensor-
     neutral period) only when the timing has stayed inside the envelope for
     ``timing_recovery`` s. The loop the law was discretized for is a regular one at
     ``control_period``; a loop that cannot keep it is stopped, never run silently unstable.
+    A regular loop at another period (the rig's 2 ms frames under plant_sim's 1 ms) stays
+    inside that envelope: when the median of the last samples' stamp intervals is more than
+    20 % off ``control_period``, the node warns (every 10 s) and /diagnostics carries
+    ``period_mismatch``.
 
 Fault latch and its reset
     The core controller latches a fault on any non-finite input or output
@@ -91,6 +95,7 @@ re-raised (the node then stops).
 
 from __future__ import annotations
 
+from collections import deque
 import math
 import time
 from typing import Any
@@ -99,7 +104,8 @@ from hydroservo_ros import messages, topics
 from hydroservo_ros.control.base import KernelController
 from hydroservo_ros.control.neutral_log import (describe_neutral, is_timing_reason,
                                                 NeutralEpisode, TIMING_REMEDY)
-from hydroservo_ros.control.timing import DelayHistogram, TimingLimits, TimingMonitor
+from hydroservo_ros.control.timing import (DelayHistogram, PERIOD_SAMPLES, period_mismatch,
+                                           TimingLimits, TimingMonitor)
 from hydroservo_ros.experiment import bag
 from hydroservo_ros.model.measurement import AxisMeasurement, Reference
 from hydroservo_ros.nodes.common import (BenchNode, command_message, COMMAND_QOS,
@@ -118,6 +124,9 @@ LOCKSTEP_REFERENCES = 8
 
 #: Shortest time between two log lines of one neutral reason, over episodes [s].
 REASON_LOG_PERIOD = 1.0
+#: Shortest time between two warnings that the samples come at another period than the
+#: law's (``control_period``; hydroservo_ros.control.timing.period_mismatch) [s].
+PERIOD_WARN_PERIOD = 10.0
 
 #: How long the final neutral command's publisher is kept before the node goes [s]
 #: (:meth:`ControllerNode.on_shutdown`).
@@ -242,6 +251,7 @@ class ControllerNode(BenchNode):
             # Intervals between the stamps of the samples received, since the start: a lost
             # or skipped sample shows as a longer one (stamp_interval_p99_total_ms).
             self._stamp_intervals = DelayHistogram()
+            self._recent_intervals: deque[int] = deque(maxlen=PERIOD_SAMPLES)  # [ns]
             self._last_stamp_ns = 0
         # In lockstep the samples' timing is simulated time: regular by construction.
         self._timing_on = options.timing_monitor and not self._lockstep
@@ -359,6 +369,7 @@ class ControllerNode(BenchNode):
             stamp_ns = stamp.sec * NS_PER_S + stamp.nanosec
             if self._last_stamp_ns > 0 and stamp_ns > self._last_stamp_ns:
                 self._stamp_intervals.add(stamp_ns - self._last_stamp_ns)
+                self._recent_intervals.append(stamp_ns - self._last_stamp_ns)
             self._last_stamp_ns = stamp_ns
             if previous >= 0 and t - previous > self._stale_ns:
                 # The positions paused (this process stopped, or they stopped coming) for
@@ -578,6 +589,10 @@ class ControllerNode(BenchNode):
                        'stamp_interval_p99_total_ms':
                            f'{self._stamp_intervals.quantile(0.99) * 1e3:.3f}',
                        'stamp_intervals_counted_total': str(self._stamp_intervals.count)})
+        mismatch = period_mismatch(self._recent_intervals, self._period)
+        if mismatch:
+            values['period_mismatch'] = mismatch
+            self.warn_throttled('period', mismatch, period=PERIOD_WARN_PERIOD)
         self._delays.reset()
         self._diagnostics.publish([messages.DiagnosticStatusData(
             level=level, name=f'{self.get_name()}: {self.axis}', message=message,
