@@ -29,11 +29,12 @@ clock) just before it acts, so latencies are the difference of the two.
 ``run`` starts the rig emulator (on a core of its own, :data:`RIG_CPUS`), the can_bridge node
 (configured and activated through its lifecycle services), smc_controller and reference
 (shipped parameter files, at the DBC's period as rig.launch.py runs them:
-:mod:`hydroservo_ros.can.period`) as real processes on real rclpy, waits until valve commands flow, then injects the faults in order,
-each after control has come back from the one before (see :data:`FAULTS`), stops every
-process and writes ``OUT_DIR/result.json``: per fault its instants and what the injector
-saw, the exit codes, the log files, the bridge's /diagnostics counters and the load. It
-judges nothing; the test does, from the listener's frames.
+:mod:`hydroservo_ros.can.period`) as real processes on real rclpy, waits until valve
+commands flow, then injects the faults in order, each after control has come back from the
+one before (see :data:`FAULTS`), stops every process and writes ``OUT_DIR/result.json``:
+per fault its instants and what the injector saw, the exit codes, the log files, the
+bridge's /diagnostics counters and the load. It judges nothing; the test does, from the
+listener's frames.
 """
 
 from __future__ import annotations

@@ -81,8 +81,8 @@ def rig_period(bridge_file: str | Path) -> RigPeriod:
     missing = [name for name, cycle in cycles.items() if not cycle]
     if missing:
         raise ParameterError(f'{dbc_file}: position message {", ".join(missing)} has no '
-                             'GenMsgCycleTime: the controllers\' control_period cannot follow '
-                             'it')
+                             'GenMsgCycleTime: the control period of the controllers cannot '
+                             'follow it')
     if len(set(cycles.values())) > 1:
         raise ParameterError(f'{dbc_file}: the position messages have different cycle times '
                              f'({", ".join(f"{n} {c} ms" for n, c in cycles.items())}); one '

@@ -104,7 +104,7 @@ from hydroservo_ros import messages, topics
 from hydroservo_ros.control.base import KernelController
 from hydroservo_ros.control.neutral_log import (describe_neutral, is_timing_reason,
                                                 NeutralEpisode, TIMING_REMEDY)
-from hydroservo_ros.control.timing import (DelayHistogram, PERIOD_SAMPLES, period_mismatch,
+from hydroservo_ros.control.timing import (DelayHistogram, period_mismatch, PERIOD_SAMPLES,
                                            TimingLimits, TimingMonitor)
 from hydroservo_ros.experiment import bag
 from hydroservo_ros.model.measurement import AxisMeasurement, Reference
