@@ -52,9 +52,10 @@ them: the publishers write for a while into the killed process's unlinked port
 announcement. With Fast DDS' defaults control came back 0.9-3.01 s after the start-up line,
 or not within 15 s (1 of 3 runs of one session); with the profile 0.20-0.59 s in 25 of 26
 runs and 1.61 s once, over shared memory and over UDPv4 alike, two of them beside two busy
-loops (docs/can.md). With the bridge and the rig emulator under SCHED_FIFO
-(config/can_bridge.yaml ``realtime_priority: 50``) beside two busy loops, the bridge's
-neutral frames come 40-47 ms after the fault (bound 54 ms). The steady command rate must
+loops (docs/can.md; the loop at 100 Hz then). At the DBC's 2 ms, in 5 runs at load 2.3-7.0,
+the watchdog's neutral frames came 48.9-51.8 ms after the fault (bound 54 ms: the last
+command answers a sample at most a period old) and control came back 0.25-0.76 s after the
+restarted controller's start-up line (docs/can.md). The steady command rate must
 be within MIN_FLOW of the configured one. The report says which of the issue's bounds a run
 missed.
 
