@@ -28,7 +28,8 @@ the bridge's command frames every 2 ms (the shipped bridge file), and the launch
 controller ``control_period`` 2 ms and the reference 500 Hz from the position frames' cycle
 time, although the config directory's controller and reference files say plant_sim's 1 ms and
 1 kHz; the bag's recorded control period must be the DBC's. The rig emulator, standing in
-for the rig's ECU, runs on a core of its own (``--cpu-affinity 1``). The sine is started by
+for the rig's ECU, runs on a core of its own (``--cpu-affinity 1``); the recorder records
+the driven axis' topics. The sine is started by
 ``ros2 param set`` once control runs. After Ctrl-C: ros2 launch and the emulator exit 0, every
 node reports a clean exit, nothing printed a traceback, and the recorded tracking is compared
 loosely with the lockstep run of the same law and period: the path has more delay than
@@ -64,8 +65,23 @@ FILE_RATE = 1000.0          # Hz: plant_sim's, in the config directory's control
 RIG_CPUS = '1'              # the rig emulator's core
 SINE = 5.0                  # s of the sine compared
 START_DELAY = 1.0           # s, profile.start_delay of config/reference.yaml
+#: s recorded after the compared window: the recorder (default scheduler, beside four
+#: SCHED_FIFO processes) may run that far behind when ros2 launch stops it.
+TAIL = 3.0
 MAX_RATIO = (1 / 2, 7.0)
 RMS_RATIO = (1 / 2, 5.0)
+
+
+def _record_only(config: Path, names: dict) -> None:
+    """Let the recorder of ``config`` record the topics ``names`` only (the driven axis).
+
+    Half the messages of the whole table at 500 Hz: the recorder runs at the default
+    scheduler on what the four SCHED_FIFO processes leave of the two cores.
+    """
+    path = config / 'recorder.yaml'
+    doc = yaml.safe_load(path.read_text())
+    doc['recorder']['ros__parameters']['topics'] = ' '.join(names)
+    path.write_text(yaml.safe_dump(doc, sort_keys=False))
 
 
 def _bridge_config(config: Path) -> Path:
@@ -85,7 +101,9 @@ def _bridge_config(config: Path) -> Path:
 
 def test_rig_launch_closes_the_loop_over_can(ros_package, ros2_cli, processes, tmp_path, netns):
     from hydroservo_ros.can.period import rig_period
+    from hydroservo_ros import topics
     config = write_config(tmp_path / 'config', FILE_RATE, FILE_RATE, 0.05)
+    _record_only(config, topics.all_topics(('compression',)))
     bridge_params = _bridge_config(config)
     period = rig_period(bridge_params).period
     assert period == pytest.approx(0.002) and period != pytest.approx(1.0 / FILE_RATE)
@@ -106,7 +124,7 @@ def test_rig_launch_closes_the_loop_over_can(ros_package, ros2_cli, processes, t
     ready = time.monotonic()
     restarted = run.start_profile('sine')
     set_at = time.monotonic()
-    time.sleep(START_DELAY + SINE + 1.0)
+    time.sleep(START_DELAY + SINE + TAIL)
     stop_at = time.monotonic()
     code = run.stop()
     timing = (f'start {ready - run.started_at:.0f} s, param set {set_at - ready:.1f} s, '
