@@ -148,14 +148,21 @@ def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
 
 @pytest.fixture(autouse=True)
 def _default_scheduler() -> Iterator[None]:
-    """Fail a test that leaves this process under a real-time policy, and undo it.
+    """Fail a test that leaves this process under a real-time policy or limit, and undo it.
 
-    A node's or the rig emulator's ``realtime_priority`` (config/can_bridge.yaml: 50) is for
-    their own processes. Run in this one, it would put the test process and every process
-    it starts (the overload test's busy loops too) under SCHED_FIFO: once, in a CI-like run,
-    two such busy loops starved the machine.
+    A node's or the rig emulator's ``realtime_priority`` (the loop's nodes: 50) is for their
+    own processes. Run in this one, it would put the test process and every process it
+    starts (the overload test's busy loops too) under SCHED_FIFO, with its RLIMIT_RTTIME:
+    once, in a CI-like run, two such busy loops starved the machine.
     """
+    import resource
+    limit = getattr(resource, 'RLIMIT_RTTIME', None)          # Linux
+    rttime = resource.getrlimit(limit) if limit is not None else None
     yield
+    if limit is not None and resource.getrlimit(limit) != rttime:
+        resource.setrlimit(limit, rttime)
+        pytest.fail('the test left an RLIMIT_RTTIME on the test process (set_realtime_priority '
+                    'run in this process)')
     if hasattr(os, 'sched_getscheduler') and os.sched_getscheduler(0) != os.SCHED_OTHER:
         from hydroservo_ros.scheduling import reset_scheduling
         reset_scheduling()
