@@ -18,10 +18,23 @@ plant_sim:
       # (deviation: not in the paper)
       air_release_pressure: 20000.0
     supply:
-      # constant pump pressure P_p; allowed [200000, 3.5e+07] Pa; source: assumed (100 bar gauge)
+      # pump pressure P_p (pump_relief: at zero delivered flow); allowed [200000, 3.5e+07] Pa;
+      # source: assumed (100 bar gauge)
       supply_pressure: 1.01e+7
       # tank pressure P_t; allowed [0, 1e+06] Pa; source: assumed (atmospheric)
       tank_pressure: 1.0e+5
+      # constant: P_s = supply_pressure; pump_relief: fixed-displacement pump and relief valve,
+      # P_s falling with the delivered flow; allowed one of 'constant', 'pump_relief'; source:
+      # assumed (deviation: the paper does not model it)
+      model: constant
+      # pump_relief: pump delivery Q_p; allowed [1e-06, 0.1] m^3/s; source: assumed (24 L/min)
+      pump_flow: 4.0e-4
+      # pump_relief: relief flow per Pa above its cracking pressure K_r; allowed [1e-13, 1e-06]
+      # m^3/(s Pa); source: assumed (10 bar override at full pump flow)
+      relief_conductance: 4.0e-10
+      # pump_relief: pressure falls by 1/pump_leakage per m^3/s demanded beyond pump_flow; allowed
+      # [1e-14, 1e-06] m^3/(s Pa); source: assumed
+      pump_leakage: 1.0e-11
     compression:
       load:
         # compression: load on a plate above the cylinder, gravity retracts; traction: load

@@ -18,9 +18,11 @@ from __future__ import annotations
 
 from hydroservo_ros.control.kernel import controller_step
 from hydroservo_ros.control.kinds import FAULT
+from hydroservo_ros.model import layout as L
 from hydroservo_ros.model._jit import njit
 from hydroservo_ros.model.integrator import rk4_period
 from hydroservo_ros.model.sensors import measure
+from hydroservo_ros.model.supply import update_supply
 import numpy as np
 
 
@@ -31,8 +33,11 @@ def closed_loop(p, sp, state, period, max_step, ref_pos, ref_vel, z, kind, cp, c
 
     Row k of the outputs: state and readings at t_k = k period, the command computed from them
     (held over [t_k, t_k+1)), and the controller's fault flag after the update. ``state`` and
-    the controller state ``cs`` are advanced in place.
+    the controller state ``cs`` are advanced in place. A pump-and-relief supply sets P_s for
+    each period on a copy of ``p`` (:func:`~hydroservo_ros.model.supply.update_supply`).
     """
+    if p[L.SUPPLY_MODEL] != 0.0:
+        p = p.copy()
     meas = np.empty(out_meas.shape[1])
     for k in range(ref_pos.shape[0]):
         t = k * period
@@ -42,6 +47,7 @@ def closed_loop(p, sp, state, period, max_step, ref_pos, ref_vel, z, kind, cp, c
         u = controller_step(kind, cp, cs, t, meas, ref_pos[k], ref_vel[k])
         out_cmd[k] = u
         out_fault[k] = cs[FAULT] != 0.0
+        update_supply(p, state, u)
         rk4_period(p, state, u, period, max_step)
 
 
@@ -53,6 +59,8 @@ def guarded_closed_loop(p, sp, state, period, max_step, ref_pos, ref_vel, z, kin
     From the first reading outside [guard_lo, guard_hi] on, the reference is NaN: the
     controller latches a fault and commands neutral for the rest of the run.
     """
+    if p[L.SUPPLY_MODEL] != 0.0:
+        p = p.copy()
     meas = np.empty(out_meas.shape[1])
     tripped = False
     for k in range(ref_pos.shape[0]):
@@ -65,4 +73,5 @@ def guarded_closed_loop(p, sp, state, period, max_step, ref_pos, ref_vel, z, kin
         u = controller_step(kind, cp, cs, t, meas, r, rv)
         out_cmd[k] = u
         out_fault[k] = cs[FAULT] != 0.0
+        update_supply(p, state, u)
         rk4_period(p, state, u, period, max_step)

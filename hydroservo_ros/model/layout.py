@@ -38,7 +38,12 @@ MEAS_SIZE = 5
 (A1, A2, STROKE, V10, V20, K_STOP, C_STOP, MASS, F_GRAVITY, F_COULOMB, V_COULOMB, VISCOUS,
  ZETA, KQ1P, KQ1N, KQ2P, KQ2N, DZ_POS, DZ_NEG, C1, C2, C3, C4, XV_MAX, LAMINAR_DP,
  P_RELIEF, K_RELIEF, K_ANTICAV, BETA, P_AIR, P_SUPPLY, P_TANK) = range(32)
-AXIS_SIZE = 32
+#: The supply model (:mod:`hydroservo_ros.model.supply`): 0 constant, 1 pump and relief;
+#: P_SUPPLY_0 is supply.supply_pressure (P_SUPPLY holds the pressure of the current period).
+SUPPLY_MODEL, P_SUPPLY_0, Q_PUMP, K_PUMP_RELIEF, C_PUMP_LEAK = range(32, 37)
+AXIS_SIZE = 37
+#: Codes of supply.model in p[SUPPLY_MODEL].
+SUPPLY_MODELS = ('constant', 'pump_relief')
 
 
 def orifice_gain(k: float, diameter: float, density: float) -> float:
@@ -83,6 +88,12 @@ def pack_axis(bench: BenchParams, name: str) -> np.ndarray:
     p[P_AIR] = bench.fluid.air_release_pressure
     p[P_SUPPLY] = bench.supply.supply_pressure
     p[P_TANK] = bench.supply.tank_pressure
+    s = bench.supply
+    p[SUPPLY_MODEL] = SUPPLY_MODELS.index(s.model)
+    p[P_SUPPLY_0] = s.supply_pressure
+    p[Q_PUMP] = s.pump_flow
+    p[K_PUMP_RELIEF] = s.relief_conductance
+    p[C_PUMP_LEAK] = s.pump_leakage
     return p
 
 

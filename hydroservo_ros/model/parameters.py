@@ -52,12 +52,48 @@ class FluidParams:
 
 @dataclass(frozen=True)
 class SupplyParams:
-    """Pump and tank, shared by both axes."""
+    """Pump and tank, shared by both axes.
+
+    ``model: pump_relief`` is a fixed-displacement pump with a relief valve
+    (:mod:`hydroservo_ros.model.supply`): P_s falls with the delivered flow from
+    ``supply_pressure`` at no flow; the relief cracks at supply_pressure - pump_flow /
+    relief_conductance.
+    """
 
     supply_pressure: float = param(1.01e7, 'Pa', 'assumed (100 bar gauge)',
-                                   'constant pump pressure P_p', low=2.0e5, high=3.5e7)
+                                   'pump pressure P_p (pump_relief: at zero delivered flow)',
+                                   low=2.0e5, high=3.5e7)
     tank_pressure: float = param(1.0e5, 'Pa', 'assumed (atmospheric)',
                                  'tank pressure P_t', low=0.0, high=1.0e6)
+    model: str = param('constant', '-', 'assumed (deviation: the paper does not model it)',
+                       'constant: P_s = supply_pressure; pump_relief: fixed-displacement pump '
+                       'and relief valve, P_s falling with the delivered flow',
+                       choices=('constant', 'pump_relief'))
+    pump_flow: float = param(4.0e-4, 'm^3/s', 'assumed (24 L/min)',
+                             'pump_relief: pump delivery Q_p', low=1.0e-6, high=1.0e-1)
+    relief_conductance: float = param(
+        4.0e-10, 'm^3/(s Pa)', 'assumed (10 bar override at full pump flow)',
+        'pump_relief: relief flow per Pa above its cracking pressure K_r', low=1.0e-13,
+        high=1.0e-6)
+    pump_leakage: float = param(
+        1.0e-11, 'm^3/(s Pa)', 'assumed',
+        'pump_relief: pressure falls by 1/pump_leakage per m^3/s demanded beyond pump_flow',
+        low=1.0e-14, high=1.0e-6)
+
+    @property
+    def cracking_pressure(self) -> float:
+        """Relief cracking pressure P_c = supply_pressure - pump_flow / relief_conductance [Pa]."""
+        return self.supply_pressure - self.pump_flow / self.relief_conductance
+
+    def validate(self, prefix: str) -> None:
+        """Check that the pump relief cracks above tank pressure (pump_relief only)."""
+        if self.model == 'pump_relief' and self.cracking_pressure <= self.tank_pressure:
+            raise ParameterError(
+                f'parameters {prefix}pump_flow / {prefix}relief_conductance = '
+                f'{self.pump_flow!r} / {self.relief_conductance!r} put the relief cracking '
+                f'pressure {self.cracking_pressure:.6g} Pa below {prefix}tank_pressure = '
+                f'{self.tank_pressure!r}: the override pump_flow / relief_conductance must be '
+                f'smaller than supply_pressure - tank_pressure')
 
 
 @dataclass(frozen=True)

@@ -12,7 +12,7 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""The simulated bench: two independent valve-cylinder axes on one constant-pressure pump.
+"""The simulated bench: two valve-cylinder axes on one pump (constant pressure by default).
 
 :class:`AxisPlant` integrates one axis over control periods; :class:`BenchPlant` holds both
 axes, the shared pump sensor and the noise generator, and is what the plant_sim node, the rig
@@ -28,6 +28,7 @@ from hydroservo_ros.model.integrator import rk4_period
 from hydroservo_ros.model.measurement import AXES, AxisMeasurement
 from hydroservo_ros.model.parameters import BenchParams
 from hydroservo_ros.model.sensors import measure, noise_draws
+from hydroservo_ros.model.supply import solve_supply, update_supply
 import numpy as np
 
 
@@ -64,13 +65,20 @@ class AxisPlant:
         self.state = self.initial_state.copy()
 
     def reset(self) -> None:
-        """Return to the initial static equilibrium."""
+        """Return to the initial static equilibrium (and the supply to its no-flow pressure)."""
         self.state[:] = self.initial_state
+        self.params[L.P_SUPPLY] = self.params[L.P_SUPPLY_0]
 
-    def advance(self, dt: float, command: float) -> None:
-        """Advance by ``dt`` seconds with the valve command held (ZOH)."""
+    def advance(self, dt: float, command: float, supply: bool = True) -> None:
+        """Advance by ``dt`` seconds with the valve command held (ZOH).
+
+        ``supply``: solve a pump-and-relief supply for this axis alone first (False when the
+        caller has set P_s for both axes).
+        """
         if dt <= 0.0:
             return
+        if supply:
+            update_supply(self.params, self.state, float(command))
         rk4_period(self.params, self.state, float(command), dt, self.max_step)
 
     def measure(self, z: np.ndarray) -> np.ndarray:
@@ -101,10 +109,21 @@ class BenchPlant:
         self._rng = np.random.default_rng(self.bench.simulation.seed)
 
     def step(self, dt: float, commands: dict[str, float]) -> None:
-        """Advance both axes by ``dt`` seconds, commands held; a missing axis gets 0."""
+        """Advance both axes by ``dt`` seconds, commands held; a missing axis gets 0.
+
+        A pump-and-relief supply is solved for the demand of both axes together.
+        """
+        u = {}
+        for name in self.axes:
+            c = commands.get(name, 0.0)
+            u[name] = c if math.isfinite(c) else 0.0
+        coupled = self.bench.supply.model != 'constant' and dt > 0.0
+        if coupled:
+            a, b = (self.axes[n] for n in AXES)
+            ps = solve_supply(a.params, a.state, u[a.name], b.params, b.state, u[b.name], 1.0)
+            a.params[L.P_SUPPLY] = b.params[L.P_SUPPLY] = ps
         for name, axis in self.axes.items():
-            u = commands.get(name, 0.0)
-            axis.advance(dt, u if math.isfinite(u) else 0.0)
+            axis.advance(dt, u[name], supply=not coupled)
         self.time += dt
 
     def state(self, name: str) -> np.ndarray:
