@@ -12,8 +12,10 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""The pump-and-relief supply: its static curve, the solve against the valve's demand, and the
-plant paths (compiled closed loop, Python loop, both axes) that use it."""
+"""The pump-and-relief supply: its curve, its solve, and the plant paths that use it.
+
+The plant paths: the compiled closed loop, the Python loop, both axes on one pump.
+"""
 
 import dataclasses
 
@@ -31,8 +33,8 @@ from numpy.testing import assert_allclose
 import pytest
 
 #: 27 L/min pump, 15 bar override over the relief at full pump flow.
-SAG = dict(model='pump_relief', pump_flow=4.5e-4, relief_conductance=3e-10,
-           pump_leakage=1e-11)
+SAG = {'model': 'pump_relief', 'pump_flow': 4.5e-4, 'relief_conductance': 3e-10,
+       'pump_leakage': 1e-11}
 
 
 def sagging(bench: BenchParams = BenchParams(), **kw) -> BenchParams:

@@ -31,8 +31,8 @@ from typing import Sequence
 from hydroservo_ros.claim import add_force_argument, claim_file, OutputExistsError
 from hydroservo_ros.experiment.bag import BagError, read_bag
 from hydroservo_ros.identification.fit import (CHANNELS, DEFAULT_FIT, format_report, GROUPS,
-                                               identify, PARAMETERS, Recording, Result, score,
-                                               simulate)
+                                               identify, judge, PARAMETERS, PASS_MARGIN,
+                                               PASS_NRMSE, Recording, Result, score, simulate)
 from hydroservo_ros.model.parameters import BenchParams, load_bench
 from hydroservo_ros.params import ParameterError, to_commented_yaml
 import numpy as np
@@ -62,6 +62,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--validate', type=Path, action='append', default=[], metavar='BAG',
                         help='score the identified bench on this bag, not used by the fit '
                              '(repeatable)')
+    parser.add_argument('--pass-nrmse', type=float, default=PASS_NRMSE,
+                        help='verdict with --validate: PASS when every held-out free-run '
+                             'position NRMSE is at most this and at most '
+                             f"{PASS_MARGIN:g} x the start bench's (default: %(default)s)")
     parser.add_argument('--max-ci', type=float, default=0.1,
                         help='not identifiable when the 95 %% interval exceeds +- this fraction '
                              'of the estimate (default: %(default)s)')
@@ -92,8 +96,7 @@ def load_recordings(paths: Sequence[Path], axis: str | None,
         if axis not in record.axes:
             raise BagError(f'{path}: no {axis} axis (axes: {", ".join(record.axes)})')
         rec = Recording.from_axis_record(record.axes[axis], str(path))
-        keep = rec.t >= t_start
-        recordings.append(Recording(rec.name, rec.t[keep], rec.command[keep], rec.y[keep]))
+        recordings.append(rec.keep(rec.t >= t_start))
     assert axis is not None
     return axis, recordings
 
@@ -106,6 +109,8 @@ def bench_header(result: Result, bags: Sequence[Path]) -> str:
              f'from: {" ".join(str(b) for b in bags)} (axis {result.axis})',
              f'identified: {fitted or "none"}',
              f'not identifiable (start values kept): {kept}',
+             *([f'supply from the recorded /pump/pressure (mean {result.supply["relative"]:+.2%} '
+                f'from the start bench): {result.supply["written"]}'] if result.supply else []),
              'Everything else is the start bench. plant_sim reads this file:',
              '  ros2 run hydroservo_ros plant_sim --ros-args --params-file THIS_FILE',
              'and so does: python -m hydroservo_ros experiment --bench THIS_FILE']
@@ -170,6 +175,8 @@ def run(args: argparse.Namespace) -> int:
                        else (axis, []))
         if not (args.horizon > 0.0 and math.isfinite(args.horizon)):
             raise ValueError(f'--horizon = {args.horizon!r} must be a positive number [s]')
+        if not (args.pass_nrmse > 0.0 and math.isfinite(args.pass_nrmse)):
+            raise ValueError(f'--pass-nrmse = {args.pass_nrmse!r} must be a positive number')
         result = identify(start, axis, recordings, args.fit, horizon=args.horizon,
                           max_ci=args.max_ci, max_nfev=args.max_nfev)
         for title, horizon in ((f'segments of {args.horizon:g} s', args.horizon),
@@ -179,6 +186,8 @@ def run(args: argparse.Namespace) -> int:
                     'identified': {r.name: score(result.bench, axis, r, horizon)
                                    for r in held_out},
                     'start': {r.name: score(start, axis, r, horizon) for r in held_out}}
+        if held_out:
+            result.verdict = judge(result, held_out, args.pass_nrmse)
         out = write_bench(result.bench, args.out, bench_header(result, args.bags))
         report.write_text(json.dumps({'bags': [str(b) for b in args.bags],
                                       'validation_bags': [str(b) for b in args.validate],
@@ -190,8 +199,13 @@ def run(args: argparse.Namespace) -> int:
     except (ParameterError, BagError, OutputExistsError, ValueError, OSError) as exc:
         print(f'error: {exc}', file=sys.stderr)
         return 2
-    print(format_report(result))
-    print(f'bench: {out}\nreport: {report}\nfigure: {figure}')
+    print(f'{format_report(result)}\nbench: {out}\nreport: {report}\nfigure: {figure}')
+    if result.verdict is not None:
+        print(result.verdict.line().splitlines()[0])
+        if not result.verdict.passed:
+            print(f'warning: the identified bench does not reproduce the held-out bags; '
+                  f'{result.verdict.line().splitlines()[1]}', file=sys.stderr)
+            return 1
     return 0
 
 

@@ -45,6 +45,8 @@ from hydroservo_ros.experiment.record import AxisRecord
 from hydroservo_ros.identification.kernel import replay_segments
 from hydroservo_ros.model import layout as L
 from hydroservo_ros.model.parameters import BenchParams
+from hydroservo_ros.model.supply import delivered_flow, pump_curve
+from hydroservo_ros.model.valve import clip_command, opening
 from hydroservo_ros.params import spec_of
 import numpy as np
 
@@ -68,6 +70,9 @@ class FitParameter:
         edge: The outputs jump where the parameter passes a recorded command (a dead-zone
             edge): the cost is a staircase, so the gradient fit is polished by a direct
             search (:func:`_polish`).
+        abs_ci: Identified when the 95 % half-width is at most this (in the parameter's
+            unit), for parameters whose true value may be zero (sensor offsets); 0: relative.
+        unit: Unit shown in the report (default: the parameter spec's).
     """
 
     name: str
@@ -75,6 +80,8 @@ class FitParameter:
     log: bool = False
     diff_step: float = 1e-3
     edge: bool = False
+    abs_ci: float = 0.0
+    unit: str = ''
 
 
 def _p(name: str, path: str, **kw: Any) -> FitParameter:
@@ -101,6 +108,15 @@ PARAMETERS: dict[str, FitParameter] = {p.name: p for p in (
     _p('dead_volume_bottom', '{axis}.cylinder.dead_volume_bottom'),
     _p('dead_volume_rod', '{axis}.cylinder.dead_volume_rod'),
     _p('supply_pressure', 'supply.supply_pressure'),
+    _p('pump_flow', 'supply.pump_flow'),
+    _p('relief_conductance', 'supply.relief_conductance'),
+    _p('pump_leakage', 'supply.pump_leakage'),
+    # Sensor offsets: determined when the 95 % interval is within +-5 kPa (0.05 bar), an
+    # absolute limit, because their truth may well be zero.
+    _p('offset_bottom', '{axis}.sensors.pressure_bottom.offset', diff_step=1e-2,
+       abs_ci=5.0e3, unit='Pa'),
+    _p('offset_rod', '{axis}.sensors.pressure_rod.offset', diff_step=1e-2, abs_ci=5.0e3,
+       unit='Pa'),
 )}
 
 #: Groups of ``--fit`` (a group name expands to its parameters).
@@ -114,7 +130,11 @@ GROUPS: dict[str, tuple[str, ...]] = {
     'zeta': ('zeta',),
     'volumes': ('dead_volume_bottom', 'dead_volume_rod'),
     'supply': ('supply_pressure',),
+    'pump': ('pump_flow', 'relief_conductance', 'pump_leakage'),
+    'offsets': ('offset_bottom', 'offset_rod'),
 }
+#: Parameters of the supply, which a recorded /pump/pressure replaces in the replay.
+SUPPLY_PARAMETERS = ('supply_pressure', *GROUPS['pump'])
 
 #: What ``identify`` fits unless told otherwise.
 DEFAULT_FIT = ('flow', 'deadzone', 'friction', 'leakage', 'beta', 'mass')
@@ -195,7 +215,8 @@ class _Coordinate:
             low, high = max(low, -edge), min(high, edge)
         lo, hi = low / scale, high / scale
         lower, upper = min(lo, hi), max(lo, hi)
-        return cls(param, paths, start, scale, value / scale, lower, upper, spec.unit)
+        return cls(param, paths, start, scale, value / scale, lower, upper,
+                   param.unit or spec.unit)
 
     def values(self, z: float) -> np.ndarray:
         """Return the bench value of every path at coordinate ``z``."""
@@ -217,12 +238,14 @@ class Recording:
         t: Sample times [s].
         command: Valve command held from each sample to the next.
         y: Measured (position [m], P1 [Pa], P2 [Pa]), shape (n, 3).
+        supply: Measured pump pressure (/pump/pressure) [Pa], or None without the sensor.
     """
 
     name: str
     t: np.ndarray
     command: np.ndarray
     y: np.ndarray
+    supply: np.ndarray | None = None
 
     @classmethod
     def from_axis_record(cls, rec: AxisRecord, name: str = '') -> 'Recording':
@@ -237,8 +260,23 @@ class Recording:
             raise ValueError(f'{name or rec.name}: fewer than 50 samples with position, both '
                              'chamber pressures and the valve command')
         first = int(np.argmax(ok))
+        pump = np.asarray(rec.measurement, dtype=float)[first:, L.M_PUMP]
+        supply = None
+        if np.isfinite(pump).mean() > 0.9:  # hold the last reading over gaps
+            last = np.maximum.accumulate(np.where(np.isfinite(pump), np.arange(pump.size), 0))
+            supply = pump[last]
+            supply[~np.isfinite(supply)] = supply[np.isfinite(supply)][0]
         return cls(name or rec.name, np.asarray(rec.t, dtype=float)[first:],
-                   np.asarray(rec.command, dtype=float)[first:], y[first:])
+                   np.asarray(rec.command, dtype=float)[first:], y[first:], supply)
+
+    def keep(self, mask: np.ndarray) -> 'Recording':
+        """Return the samples of ``mask``."""
+        return Recording(self.name, self.t[mask], self.command[mask], self.y[mask],
+                         None if self.supply is None else self.supply[mask])
+
+    def without_supply(self) -> 'Recording':
+        """Return the recording as a rig without a pump sensor would give it."""
+        return dataclasses.replace(self, supply=None)
 
     def valid(self) -> np.ndarray:
         """Return the mask of samples with every channel present."""
@@ -313,20 +351,56 @@ def _segments(rec: Recording, horizon: float) -> _Segments:
                      init, dt_full, mask)
 
 
+def supply_signal(rec: Recording, bench: BenchParams) -> np.ndarray:
+    """Return P_s per period for the replay: the recorded pump pressure, or empty.
+
+    The reading less the bench's pump sensor offset, averaged over the period's two ends
+    (samples k and k + 1 for the period from sample k to k + 1: the mean of a signal that is
+    linear over the period, with no phase lag), and held over the period like the command.
+    Empty without a pump sensor: the replay then uses the bench's supply model.
+    """
+    if rec.supply is None:
+        return np.empty(0)
+    y = rec.supply - bench.pump_sensor.offset
+    return 0.5 * (y + np.append(y[1:], y[-1]))
+
+
+def _pressure_offsets(bench: BenchParams, axis: str) -> np.ndarray:
+    s = bench.axis(axis).sensors
+    return np.array([0.0, s.pressure_bottom.offset, s.pressure_rod.offset])
+
+
+def _replay(bench: BenchParams, axis: str, rec: Recording, seg: _Segments,
+            supply: np.ndarray) -> np.ndarray:
+    """Replay the segments on ``bench``, with its pressure sensor offsets.
+
+    The offsets are removed from the measured start states and added to the simulated
+    pressures, as the rig's transducers read them.
+    """
+    offsets = _pressure_offsets(bench, axis)
+    init = seg.init
+    if offsets.any():
+        init = init.copy()
+        init[:, 2:] -= offsets[1:]
+    out = np.full((rec.t.size, 3), np.nan)
+    replay_segments(L.pack_axis(bench, axis), seg.dt, np.ascontiguousarray(rec.command),
+                    supply, init, seg.starts, seg.ends, bench.simulation.max_step, out)
+    return out + offsets if offsets.any() else out
+
+
 def simulate(bench: BenchParams, axis: str, rec: Recording, horizon: float) -> tuple[
         np.ndarray, np.ndarray]:
     """Replay ``rec`` on ``bench``, re-initialised from the measurements every ``horizon`` s.
 
-    ``horizon = inf`` replays the whole recording from its first sample (free run).
+    ``horizon = inf`` replays the whole recording from its first sample (free run). A recorded
+    pump pressure is the supply (:func:`supply_signal`); the bench's pressure sensor offsets
+    are applied.
 
     Returns:
         (simulated outputs (n, 3) with NaN outside the segments, mask of compared samples).
     """
     seg = _segments(rec, horizon)
-    out = np.full((rec.t.size, 3), np.nan)
-    replay_segments(L.pack_axis(bench, axis), seg.dt, np.ascontiguousarray(rec.command),
-                    seg.init, seg.starts, seg.ends, bench.simulation.max_step, out)
-    return out, seg.mask
+    return _replay(bench, axis, rec, seg, supply_signal(rec, bench)), seg.mask
 
 
 def nrmse(sim: np.ndarray, meas: np.ndarray) -> float:
@@ -361,15 +435,24 @@ class Problem:
         self.coords = [_Coordinate.build(PARAMETERS[n], bench, axis) for n in self.names]
         self.recordings = list(recordings)
         self.segments = [_segments(r, horizon) for r in self.recordings]
+        self.supplies = [supply_signal(r, bench) for r in self.recordings]
         pooled = np.concatenate([r.y[s.mask] for r, s in zip(self.recordings, self.segments)])
         self.scales = np.maximum(np.std(pooled, axis=0), (1e-4, 1e3, 1e3))
         self.size = int(sum(s.mask.sum() for s in self.segments)) * 3
         self.evaluations = 0
 
+    #: Residual channels per sample.
+    channels = len(CHANNELS)
+
     @property
     def z0(self) -> np.ndarray:
         """Return the coordinates of the start bench."""
         return np.array([c.z0 for c in self.coords])
+
+    @property
+    def n_rec(self) -> list[int]:
+        """Return the compared samples per recording."""
+        return [int(s.mask.sum()) for s in self.segments]
 
     def bench_at(self, z: Sequence[float]) -> BenchParams:
         """Return the start bench with the fitted parameters set to coordinates ``z``."""
@@ -381,14 +464,8 @@ class Problem:
 
     def outputs(self, bench: BenchParams) -> list[np.ndarray]:
         """Return the simulated outputs of every recording on ``bench``."""
-        p = L.pack_axis(bench, self.axis)
-        outs = []
-        for rec, seg in zip(self.recordings, self.segments):
-            out = np.full((rec.t.size, 3), np.nan)
-            replay_segments(p, seg.dt, rec.command, seg.init, seg.starts, seg.ends,
-                            bench.simulation.max_step, out)
-            outs.append(out)
-        return outs
+        return [_replay(bench, self.axis, rec, seg, sup)
+                for rec, seg, sup in zip(self.recordings, self.segments, self.supplies)]
 
     def residuals(self, z: Sequence[float]) -> np.ndarray:
         """Return the weighted residuals: simulated minus measured, per channel spread."""
@@ -400,7 +477,91 @@ class Problem:
         return np.nan_to_num(r, nan=1e3, posinf=1e3, neginf=-1e3)
 
 
-def _correlation_time(r: np.ndarray, n_rec: Sequence[int]) -> float:
+class PumpProblem:
+    """The pump curve (:mod:`hydroservo_ros.model.supply`) fitted to the recorded supply.
+
+    Sample k + 1 of /pump/pressure is compared with the curve at the flow delivered over the
+    period from sample k: the orifice or leakage flow at the measured chamber pressures (less
+    the sensor offsets), the held command and the measured supply, on ``bench`` (its valve
+    identified first). The curve's kink at pump_flow, and pump_leakage beyond it, are seen
+    only when the demand exceeded the pump's delivery; otherwise they are not identifiable.
+
+    Args:
+        bench: The identified bench (its supply parameters are the start values).
+        axis: Identified axis.
+        recordings: Recordings with the pump sensor.
+        names: Fitted supply parameters (:data:`SUPPLY_PARAMETERS`).
+    """
+
+    channels = 1
+
+    def __init__(self, bench: BenchParams, axis: str, recordings: Sequence[Recording],
+                 names: Sequence[str]) -> None:
+        self.bench, self.axis, self.names = bench, axis, tuple(names)
+        self.coords = [_Coordinate.build(PARAMETERS[n], bench, axis) for n in self.names]
+        p = L.pack_axis(bench, axis)
+        offsets = _pressure_offsets(bench, axis)
+        flows, measured = [], []
+        for rec in recordings:
+            ps = rec.supply - bench.pump_sensor.offset
+            state = np.zeros(4)
+            q = np.empty(rec.t.size - 1)
+            for k in range(q.size):
+                state[2:] = rec.y[k, 1:] - offsets[1:]
+                u = clip_command(p, float(rec.command[k]))
+                q[k] = delivered_flow(p, state, u, opening(u), float(ps[k + 1]))
+            flows.append(q)
+            measured.append(ps[1:])
+        self.flows, self.measured = flows, measured
+        self.n_rec = [q.size for q in flows]
+        self.size = int(sum(self.n_rec))
+        self.scale = max(float(np.std(np.concatenate(measured))), 1e3)
+        self.evaluations = 0
+
+    z0 = Problem.z0
+    bench_at = Problem.bench_at
+
+    def initial_bench(self) -> BenchParams:
+        """Return the bench with a start for the curve from linear least squares.
+
+        P_s = P_0 - q / K_r - max(q - Q_p, 0) (1/C_l - 1/K_r) is linear in (P_0, 1/K_r,
+        1/C_l - 1/K_r) for a given kink Q_p; Q_p is searched on the quantiles of the
+        delivered flow, and kept at the bench's value unless a kink lowers the cost by 5 %.
+        """
+        q, y = np.concatenate(self.flows), np.concatenate(self.measured)
+        best = None
+        for kink in [math.inf, *np.quantile(q, np.linspace(0.5, 0.99, 25))]:
+            basis = [np.ones_like(q), -q]
+            if math.isfinite(kink):
+                basis.append(-np.maximum(q - kink, 0.0))
+            coef, *_ = np.linalg.lstsq(np.column_stack(basis), y, rcond=None)
+            cost = float(np.sum((np.column_stack(basis) @ coef - y) ** 2))
+            if coef[1] > 0.0 and (len(coef) == 2 or coef[1] + coef[2] > 0.0) and (
+                    best is None or cost < 0.95 * best[0]):
+                best = (cost, kink, coef)
+        if best is None:
+            return self.bench
+        _, kink, coef = best
+        values = {'supply_pressure': coef[0], 'relief_conductance': 1.0 / coef[1]}
+        if math.isfinite(kink):
+            values.update(pump_flow=kink, pump_leakage=1.0 / (coef[1] + coef[2]))
+        bench = self.bench
+        for name, value in values.items():
+            spec = _spec(bench, f'supply.{name}')
+            if name in self.names and spec.low <= value <= spec.high:
+                bench = _set(bench, ('supply', name), float(value))
+        return bench
+
+    def residuals(self, z: Sequence[float]) -> np.ndarray:
+        """Return curve minus measured supply, per spread."""
+        self.evaluations += 1
+        p = L.pack_axis(self.bench_at(z), self.axis)
+        parts = [np.array([pump_curve(p, qk) for qk in q]) - y
+                 for q, y in zip(self.flows, self.measured)]
+        return np.concatenate(parts) / self.scale / math.sqrt(self.size)
+
+
+def _correlation_time(r: np.ndarray, n_rec: Sequence[int], channels: int = 3) -> float:
     """Return the covariance inflation 1 + 2 sum(autocorrelation of the residuals).
 
     The sum runs up to the autocorrelation's first zero, per channel, and is averaged.
@@ -411,9 +572,9 @@ def _correlation_time(r: np.ndarray, n_rec: Sequence[int]) -> float:
     factors, weights = [], []
     offset = 0
     for n in n_rec:
-        block = r[offset:offset + 3 * n].reshape(n, 3)
-        offset += 3 * n
-        for ch in range(3):
+        block = r[offset:offset + channels * n].reshape(n, channels)
+        offset += channels * n
+        for ch in range(channels):
             e = block[:, ch] - block[:, ch].mean()
             var = float(e @ e)
             if n < 10 or var == 0.0:
@@ -490,6 +651,8 @@ class Result:
     evaluations: int
     message: str
     validation: dict[str, dict[str, dict[str, float]]] = field(default_factory=dict)
+    supply: dict[str, Any] = field(default_factory=dict)
+    verdict: Verdict | None = None
 
     def estimate(self, name: str) -> Estimate:
         """Return the estimate of parameter ``name``."""
@@ -503,7 +666,8 @@ class Result:
             'estimates': [dataclasses.asdict(e) for e in self.estimates],
             'correlations': [{'a': a, 'b': b, 'rho': r} for a, b, r in self.correlations],
             'fit_nrmse': self.fit_nrmse, 'start_nrmse': self.start_nrmse,
-            'validation': self.validation,
+            'validation': self.validation, 'supply': self.supply,
+            'verdict': None if self.verdict is None else dataclasses.asdict(self.verdict),
         }
 
 
@@ -556,16 +720,81 @@ def identify(bench: BenchParams, axis: str, recordings: Sequence[Recording],
     Raises:
         ValueError: unknown parameters, or no usable data.
     """
-    from scipy.optimize import least_squares
-
     names = resolve_fit(fit)
     bench.axis(axis)
     if not horizon > 0.0:
         raise ValueError(f'horizon = {horizon!r} must be positive [s]')
+    supply = measured_supply(bench, recordings)
+    pump = [n for n in names if n in GROUPS['pump']]
+    if supply:
+        # The recorded pump pressure is the replay's supply: the pump curve is fitted to it
+        # (PumpProblem), a constant supply_pressure is its mean.
+        supply['not_fitted'] = [n for n in names if n == 'supply_pressure' and not pump]
+        names = tuple(n for n in names if n not in SUPPLY_PARAMETERS)
+        if not names:
+            raise ValueError('--fit names only supply parameters, and every bag has the '
+                             'measured pump pressure, which the replay uses instead')
+    elif pump and bench.supply.model != 'pump_relief':
+        raise ValueError(f'--fit {",".join(pump)} without /pump/pressure in every bag needs a '
+                         'start bench with supply.model: pump_relief')
     full = Problem(bench, axis, recordings, names, horizon)
     if full.size == 0:
         raise ValueError('no segment to fit (recordings too short or without pressures)')
+    estimates, z, corr_pairs, message, inflation = _solve(
+        full, max_ci, max_factor, max_nfev, report_rho, verbose)
+    identified = full.bench_at(z)
+    evaluations = full.evaluations
+    if supply and pump:
+        curve = PumpProblem(identified, axis, recordings, ('supply_pressure', *pump))
+        curve = PumpProblem(curve.initial_bench(), axis, recordings, curve.names)
+        more, zp, pairs, _, _ = _solve(curve, max_ci, max_factor, max_nfev, report_rho, 0)
+        estimates += more
+        corr_pairs += pairs
+        identified = dataclasses.replace(curve.bench_at(zp), supply=dataclasses.replace(
+            curve.bench_at(zp).supply, model='pump_relief'))
+        evaluations += curve.evaluations
+        supply['written'] = 'the fitted pump curve'
+    elif supply and bench.supply.model == 'constant':
+        identified = _set(identified, ('supply', 'supply_pressure'), supply['measured_mean'])
+        supply['written'] = 'supply_pressure = the measured mean'
+    elif supply:
+        supply['written'] = "the start bench's pump (add --fit pump to fit it)"
+    fit_nrmse = {r.name: score(identified, axis, r, horizon) for r in recordings}
+    start_nrmse = {r.name: score(bench, axis, r, horizon) for r in recordings}
+    return Result(axis, identified, bench, estimates, corr_pairs, fit_nrmse, start_nrmse,
+                  horizon, inflation, evaluations, message, supply=supply)
+
+
+def measured_supply(bench: BenchParams, recordings: Sequence[Recording]) -> dict[str, Any]:
+    """Return the measured supply when every recording has the pump sensor, else {}.
+
+    Keys: measured_mean (the mean reading less the pump sensor offset [Pa]), start (the
+    bench's supply_pressure [Pa]), relative (their difference relative to start), min and
+    max [Pa].
+    """
+    if not recordings or any(r.supply is None for r in recordings):
+        return {}
+    values = np.concatenate([r.supply for r in recordings]) - bench.pump_sensor.offset
+    mean = float(np.mean(values))
+    start = bench.supply.supply_pressure
+    return {'measured_mean': mean, 'start': start, 'relative': mean / start - 1.0,
+            'min': float(values.min()), 'max': float(values.max())}
+
+
+_Solution = tuple[list[Estimate], np.ndarray, list[tuple[str, str, float]], str, float]
+
+
+def _solve(full: Problem | PumpProblem, max_ci: float, max_factor: float, max_nfev: int,
+           report_rho: float, verbose: int) -> _Solution:
+    """Fit ``full``, keeping the non-identifiable at their start values.
+
+    Returns the estimates, the coordinates, the correlated pairs, the optimiser's message and
+    the covariance inflation (:func:`identify` describes the method).
+    """
+    from scipy.optimize import least_squares
+
     z = full.z0.copy()
+    names = full.names
     free = list(range(len(names)))
     stats: dict[int, tuple[float, float]] = {}  # index -> (z, variance) when decided
     corr_pairs: list[tuple[str, str, float]] = []
@@ -586,9 +815,14 @@ def identify(bench: BenchParams, axis: str, recordings: Sequence[Recording],
                             method='trf', x_scale=1.0, max_nfev=max_nfev, verbose=verbose)
         message = res.message
         z[free] = res.x
-        r = _polish(full, z, free, res.fun)
-        n_rec = [int(s.mask.sum()) for s in full.segments]
-        inflation = _correlation_time(r * math.sqrt(full.size), n_rec)
+        r, moved = _polish(full, z, free, res.fun)
+        if moved:  # the others may follow a moved edge: fit them again from there
+            res = least_squares(fun, np.clip(z[free], lower, upper), bounds=(lower, upper),
+                                diff_step=steps, method='trf', x_scale=1.0,
+                                max_nfev=max_nfev, verbose=verbose)
+            z[free] = res.x
+            r, _ = _polish(full, z, free, res.fun, POLISH_WIDTHS[1:])
+        inflation = _correlation_time(r * math.sqrt(full.size), full.n_rec, full.channels)
         jac = _jacobian(_Sub(full, free, z), z[free].copy(), r)
         cov, var = _statistics(jac, r, inflation)
         bad = []
@@ -629,27 +863,31 @@ def identify(bench: BenchParams, axis: str, recordings: Sequence[Recording],
             else c.report_value(c.z0), float(ci[0]), float(ci[1]), ok, at_bound, c.unit))
         if not ok:
             z[i] = c.z0
-    identified = full.bench_at(z)
-    fit_nrmse = {r.name: score(identified, axis, r, horizon) for r in recordings}
-    start_nrmse = {r.name: score(bench, axis, r, horizon) for r in recordings}
-    return Result(axis, identified, bench, estimates, corr_pairs, fit_nrmse, start_nrmse,
-                  horizon, inflation, full.evaluations, message)
+    return estimates, z, corr_pairs, message, inflation
 
 
-def _polish(problem: Problem, z: np.ndarray, free: list[int], r: np.ndarray) -> np.ndarray:
+#: Half-widths of the nested grids of :func:`_polish` (relative to the estimate).
+POLISH_WIDTHS = (1e-1, 2e-2, 2e-3, 2e-4)
+
+
+def _polish(problem: Problem, z: np.ndarray, free: list[int], r: np.ndarray,
+            widths: Sequence[float] = POLISH_WIDTHS) -> tuple[np.ndarray, bool]:
     """Refine the edge parameters (dead zone) in place by a nested grid search.
 
     Between two recorded commands the cost does not depend on a dead-zone edge at all, so
-    the finite-difference gradient sees the edge only through a coarse step (1 %). A search
-    on grids of +-2 %, +-0.2 % and +-0.02 % around the estimate finds the step of the
-    staircase with the lowest cost. Returns the residuals at the refined point.
+    the finite-difference gradient sees the edge only through a coarse step (1 %), and the
+    gradient fit can stop on a step of the staircase where other parameters (the leakage)
+    compensate the edge. A search on grids of +-10 %, +-2 %, +-0.2 % and +-0.02 % around the
+    estimate finds the step with the lowest cost. Returns the residuals at the refined point
+    and whether an edge moved by more than the finest grid's width.
     """
     best = float(r @ r)
+    start = z.copy()
     for i in free:
         c = problem.coords[i]
         if not c.param.edge:
             continue
-        for width in (2e-2, 2e-3, 2e-4):
+        for width in widths:
             centre = z[i]
             for zi in centre * (1.0 + width * np.linspace(-1.0, 1.0, 11)):
                 if not c.lower <= zi <= c.upper or zi == centre:
@@ -661,7 +899,8 @@ def _polish(problem: Problem, z: np.ndarray, free: list[int], r: np.ndarray) -> 
                 if cost < best:
                     best, r = cost, rt
                     z[i] = zi
-    return r
+    moved = bool(np.any(np.abs(z - start) > widths[-1] * np.abs(start)))
+    return r, moved
 
 
 class _Sub:
@@ -683,6 +922,8 @@ def _identified(c: _Coordinate, z: float, var: float, max_ci: float, max_factor:
     half = Z95 * math.sqrt(var)
     if c.param.log:
         return math.exp(half) <= max_factor
+    if c.param.abs_ci > 0.0:
+        return abs(c.scale) * half <= c.param.abs_ci
     value = c.scale * z
     return value != 0.0 and abs(c.scale) * half <= max_ci * abs(value)
 
@@ -703,6 +944,14 @@ def format_report(result: Result) -> str:
             status += ', at a bound'
         unit = f' {e.unit}' if e.unit and e.unit != '-' else ''
         lines.append(f'{e.name:<20}{e.start:>12.4g}{e.value:>12.4g}{ci:>27}  {status}{unit}')
+    if result.supply:
+        s = result.supply
+        lines += ['', f'supply: measured on /pump/pressure, mean {s["measured_mean"] * 1e-5:.2f} '
+                  f'bar abs (range {s["min"] * 1e-5:.2f} .. {s["max"] * 1e-5:.2f}), start bench '
+                  f'{s["start"] * 1e-5:.2f} bar ({100 * s["relative"]:+.2f} %); the replay '
+                  f'follows the recorded signal; bench file: {s["written"]}']
+        if s.get('not_fitted'):
+            lines.append(f'  not fitted (measured instead): {", ".join(s["not_fitted"])}')
     if result.correlations:
         lines += ['', 'strongly correlated pairs (poorly identifiable together):']
         lines += [f'  {a} ~ {b}: rho = {r:+.3f}' for a, b, r in result.correlations]
@@ -723,3 +972,119 @@ def _nrmse_table(title: str, scores: dict[str, dict[str, float]],
         shown = name if len(name) <= 40 else '...' + name[-37:]
         lines.append(f'  {shown:<40}{cells}')
     return '\n'.join(lines)
+
+
+#: Default PASS threshold of the held-out free-run position NRMSE.
+PASS_NRMSE = 0.02
+#: PASS also needs the identified bench's NRMSE at most this fraction of the start bench's.
+PASS_MARGIN = 0.5
+
+
+@dataclass
+class Verdict:
+    """Whether the identified bench reproduces held-out bags (:func:`judge`).
+
+    Attributes:
+        passed: Every held-out free-run position NRMSE within ``threshold`` and at most
+            ``margin`` times the start bench's.
+        identified: Free-run position NRMSE of the identified bench per held-out recording.
+        start: The same for the start bench.
+        threshold: PASS threshold of the NRMSE.
+        margin: Largest ratio identified / start for PASS.
+        cause: The likely cause of a FAIL (empty for a PASS).
+    """
+
+    passed: bool
+    identified: dict[str, float]
+    start: dict[str, float]
+    threshold: float
+    margin: float
+    cause: str = ''
+
+    def line(self) -> str:
+        """Return the one-line verdict (and the likely cause of a FAIL)."""
+        worst = max(self.identified, key=lambda k: self.identified[k])
+        text = (f'{"PASS" if self.passed else "FAIL"}: held-out free-run position NRMSE '
+                f'{100 * self.identified[worst]:.2f} % identified / '
+                f'{100 * self.start[worst]:.2f} % start bench (PASS needs <= '
+                f'{100 * self.threshold:g} % and <= {self.margin:g} x start)')
+        return text if self.passed else f'{text}\nlikely cause: {self.cause}'
+
+
+#: Explanation of each residual correlation named by :func:`likely_cause`.
+_CAUSES = {
+    'supply': 'the supply: a pump pressure the replay does not follow (record /pump/pressure, '
+              'or --fit supply / --fit pump)',
+    'direction': 'the direction of motion: friction or flow gains that differ with direction '
+                 'beyond what the model represents (--fit friction, flow)',
+    'pressure': 'the pressure level: sensor offsets, bulk modulus or dead volumes '
+                '(--fit offsets, beta, volumes)',
+    'timing': 'the rate of change of the signal: the model leads or lags the rig, as valve '
+              'dynamics or a transport delay do, which the model does not have',
+}
+
+
+def _smooth(y: np.ndarray, half: int) -> np.ndarray:
+    kernel = np.full(2 * half + 1, 1.0 / (2 * half + 1))
+    return np.convolve(np.pad(y, half, mode='edge'), kernel, 'valid')
+
+
+def likely_cause(bench: BenchParams, axis: str, recordings: Sequence[Recording],
+                 horizon: float) -> tuple[str, str, float]:
+    """Name the regressor most correlated with the segment residuals of ``bench``.
+
+    The residuals (simulated minus measured) of position, P1 and P2 over the segments are
+    correlated with the measured supply, the direction of motion (sign of the velocity), the
+    mean chamber pressure and the channel's own rate of change (a time shift between model
+    and rig: residual ~ shift x rate).
+
+    Returns:
+        (key of :data:`_CAUSES`, channel, correlation).
+    """
+    best = ('timing', CHANNELS[0], 0.0)
+    for rec in recordings:
+        sim, mask = simulate(bench, axis, rec, horizon)
+        dt = float(np.median(np.diff(rec.t)))
+        half = max(1, int(round(0.01 / dt)))
+        velocity = np.gradient(_smooth(rec.y[:, 0], half), rec.t)
+        regressors = {'direction': np.sign(velocity) * (np.abs(velocity) > 1e-3),
+                      'pressure': 0.5 * (rec.y[:, 1] + rec.y[:, 2])}
+        if rec.supply is not None:
+            regressors['supply'] = rec.supply
+        for i, channel in enumerate(CHANNELS):
+            e = sim[mask, i] - rec.y[mask, i]
+            rate = np.gradient(_smooth(rec.y[:, i], half), rec.t)
+            for key, reg in (*regressors.items(), ('timing', rate)):
+                r = reg[mask]
+                if np.std(r) == 0.0 or np.std(e) == 0.0:
+                    continue
+                rho = float(np.corrcoef(e, r)[0, 1])
+                if abs(rho) > abs(best[2]):
+                    best = (key, channel, rho)
+    return best
+
+
+def judge(result: Result, held_out: Sequence[Recording], threshold: float = PASS_NRMSE,
+          margin: float = PASS_MARGIN) -> Verdict:
+    """Return the verdict on ``result`` from held-out recordings (free runs of position).
+
+    Raises:
+        ValueError: no held-out recording.
+    """
+    if not held_out:
+        raise ValueError('a verdict needs at least one held-out recording')
+    ident = {r.name: score(result.bench, result.axis, r, math.inf)['position']
+             for r in held_out}
+    start = {r.name: score(result.start_bench, result.axis, r, math.inf)['position']
+             for r in held_out}
+    passed = all(ident[k] <= threshold and ident[k] <= margin * start[k] for k in ident)
+    cause = ''
+    if not passed:
+        if all(start[k] <= threshold for k in start):
+            cause = 'the start bench already reproduces the held-out bags: nothing to improve'
+        else:
+            key, channel, rho = likely_cause(result.bench, result.axis, held_out,
+                                             result.horizon)
+            cause = (f'{_CAUSES[key]} (the {channel} residual correlates with it, '
+                     f'rho = {rho:+.2f})')
+    return Verdict(passed, ident, start, threshold, margin, cause)
