@@ -135,3 +135,35 @@ def test_bench_file_round_trip_and_range_errors(tmp_path):
     path.write_text(to_commented_yaml(sagging(relief_conductance=1e-11), 'plant_sim'))
     with pytest.raises(ParameterError, match='relief cracking pressure'):
         load_bench(path)
+
+
+def test_plant_sim_publishes_the_sagging_pump_pressure(ros, tmp_path):
+    """plant_sim (lockstep) on a pump_relief bench file: /pump/pressure is the plant's P_s."""
+    pytest.importorskip('rclpy')
+    from hydroservo_ros import topics
+    from hydroservo_ros.nodes.plant_sim import PlantSimNode
+    from node_checks import CONFIG, valve_command
+    from sensor_msgs.msg import FluidPressure, JointState
+    bench = sagging()
+    path = tmp_path / 'bench.yaml'
+    path.write_text(to_commented_yaml(bench, 'plant_sim'))
+    pump = ros.collect(topics.PUMP_PRESSURE, FluidPressure)
+    positions = ros.collect(topics.position('compression'), JointState)
+    ros.start(PlantSimNode, path, CONFIG / 'plant_sim.yaml', clock_mode='lockstep',
+              lockstep_axes='compression', lockstep_timeout=5.0)
+    writer = ros.publisher(topics.valve_cmd('compression'), JointState)
+    assert ros.spin_until(lambda: writer.get_subscription_count() >= 1, timeout=30.0)
+    assert ros.spin_until(lambda: len(positions) >= 1, timeout=10.0)
+    plant = BenchPlant(bench)
+    expected = {0: plant.measure()['compression'].pressure_pump}
+    for k in range(10):
+        count = len(pump)
+        writer.publish(valve_command('compression', 0.8, k * 1_000_000))
+        plant.step(1e-3, {'compression': 0.8})
+        expected[(k + 1) * 1_000_000] = plant.measure()['compression'].pressure_pump
+        assert ros.spin_until(lambda: any(
+            m.header.stamp.nanosec == (k + 1) * 1_000_000 for m in pump[count:]), 10.0)
+    got = {m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec: m.fluid_pressure
+           for m in pump}
+    assert got == pytest.approx(expected, rel=1e-12)
+    assert expected[10_000_000] < bench.supply.supply_pressure - 1e5  # it sagged
