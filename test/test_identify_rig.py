@@ -107,13 +107,15 @@ def bag_pair(tmp_path, rig, lag: float = 0.0) -> tuple[Recording, Recording]:
 def check_rig(result, held_out: Recording, true_rig: BenchParams) -> None:
     """Check parameters, the held-out free run against the rig's own, and a PASS."""
     report = format_report(result)
+    errors = {n: result.estimate(n).value / true_value(n) - 1.0 for n in TOLERANCES}
+    print('errors [%]:', ', '.join(f'{n} {100 * e:+.2f}' for n, e in errors.items()))
     for name, tol in TOLERANCES.items():
         est = result.estimate(name)
         assert est.identified, report
         assert abs(est.value / true_value(name) - 1.0) < tol, (name, est.value, report)
     result.verdict = judge(result, [held_out])
     own = score(true_rig, AXIS, held_out, math.inf)['position']
-    ident = result.verdict.identified[held_out.name]
+    ident = result.verdict.identified[held_out.name]['position']
     print(f'{report}\n{result.verdict.line()}\ntrue rig: {100 * own:.3f} %')
     assert ident <= 1.5 * own, (ident, own)
     assert result.verdict.passed, result.verdict.line()
@@ -199,7 +201,7 @@ def test_a_valve_with_its_own_lag_fails_the_verdict(tmp_path):
     verdict = judge(result, [held_out])
     print(format_report(result), verdict.line(), sep='\n')
     assert not verdict.passed
-    assert verdict.identified[held_out.name] > verdict.threshold
+    assert max(verdict.identified[held_out.name].values()) > verdict.threshold
     assert 'likely cause' in verdict.line() and 'valve dynamics' in verdict.cause
 
 
@@ -263,7 +265,7 @@ def test_cli_verdict_line_and_exit_code(tmp_path, capsys):
             held_out.name]
     assert main([*args, '--out', str(tmp_path / 'a.yaml')]) == 0
     out = capsys.readouterr().out.strip().splitlines()
-    assert out[-1].startswith('PASS: held-out free-run position NRMSE'), out[-1]
+    assert out[-1].startswith('PASS: held-out free-run NRMSE'), out[-1]
     assert any('supply from the recorded /pump/pressure (mean -4.95%' in line
                for line in (tmp_path / 'a.yaml').read_text().splitlines())
     assert main([*args, '--out', str(tmp_path / 'b.yaml'), '--pass-nrmse', '1e-5']) == 1

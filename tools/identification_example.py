@@ -12,12 +12,14 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""Worked example of docs/identification.md: simulated rig -> identified bench -> replay.
+"""Worked examples of docs/identification.md: simulated rig -> identified bench -> replay.
 
-Run from the repo root: ``python tools/identification_example.py [WORKDIR]``. Writes the
-"rig" bench (the default bench with known perturbations and realistic sensors), records two
-excitation bags on it with ``experiment``, identifies a bench from the first with
-``identify --validate`` on the second, and draws the figures of docs/figures/.
+Run from the repo root: ``python tools/identification_example.py [WORKDIR]``. For each example
+it writes the "rig" bench (the default bench with known perturbations and realistic sensors),
+records two excitation bags on it with ``experiment``, identifies a bench from the first with
+``identify --validate`` on the second, and draws the figures of docs/figures/. The first rig
+has the bench's constant supply and zeroed sensors; the second a sagging pump-and-relief
+supply and unzeroed chamber pressure transducers.
 """
 
 import dataclasses
@@ -29,6 +31,7 @@ import sys
 from hydroservo_ros.__main__ import main
 from hydroservo_ros.analysis import plots
 from hydroservo_ros.identification.cli import load_recordings, plot_fit
+from hydroservo_ros.identification.fit import DEFAULT_FIT, score
 from hydroservo_ros.model.parameters import (AxisSensors, BenchParams, load_bench,
                                              replace_axis, SensorChannel)
 from hydroservo_ros.params import to_commented_yaml
@@ -52,38 +55,66 @@ def rig_bench() -> BenchParams:
         b, fluid=dataclasses.replace(b.fluid, bulk_modulus=0.7 * b.fluid.bulk_modulus))
 
 
+def sagging_rig_bench() -> BenchParams:
+    """Return the first rig with a sagging supply and unzeroed chamber pressure sensors.
+
+    A 12 L/min pump with a relief (16 bar override), a pump sensor (0.2 bar noise, 12 bits
+    over 400 bar) and chamber sensor offsets of +0.3 bar (bottom) and -0.4 bar (rod).
+    """
+    b = rig_bench()
+    s = b.compression.sensors
+    sensors = dataclasses.replace(
+        s, pressure_bottom=dataclasses.replace(s.pressure_bottom, offset=3.0e4),
+        pressure_rod=dataclasses.replace(s.pressure_rod, offset=-4.0e4))
+    b = replace_axis(b, 'compression', sensors=sensors)
+    return dataclasses.replace(
+        b, supply=dataclasses.replace(b.supply, model='pump_relief', pump_flow=2.0e-4,
+                                      relief_conductance=1.25e-10),
+        pump_sensor=SensorChannel(2e4, 4e7 / 2 ** 12, 0.0))
+
+
 def run(*argv: str) -> None:
     print('$ python -m hydroservo_ros', ' '.join(argv), flush=True)
     if main(list(argv)) != 0:
         sys.exit(f'failed: {argv}')
 
 
-if __name__ == '__main__':
-    work = Path(sys.argv[1] if len(sys.argv) > 1 else 'runs/identification_example')
-    if work.exists():
-        shutil.rmtree(work)
+def example(work: Path, bench: BenchParams, fit: str, figure: str) -> None:
+    """Record, identify and replay on ``bench``; write docs/figures/identification_<figure>."""
     work.mkdir(parents=True)
     rig = work / 'rig.yaml'
-    rig.write_text(to_commented_yaml(rig_bench(), 'plant_sim', 'the simulated "rig"'))
+    rig.write_text(to_commented_yaml(bench, 'plant_sim', 'the simulated "rig"'))
     run('experiment', '--bench', str(rig), '--profile', 'excite', '--excite-duration', '20',
         '--start-delay', '0.5', '--duration', '21', '--out', str(work / 'excite'))
     run('experiment', '--bench', str(rig), '--controller', 'linear', '--profile', 'excite',
         '--excite-duration', '20', '--offset', '0.15', '--start-delay', '0.5',
         '--duration', '21', '--out', str(work / 'held_out'))
     run('identify', str(work / 'excite' / 'bag'), '--validate', str(work / 'held_out' / 'bag'),
-        '--out', str(work / 'identified.yaml'))
+        '--fit', fit, '--out', str(work / 'identified.yaml'))
     run('experiment', '--bench', str(work / 'identified.yaml'), '--profile', 'excite',
         '--excite-duration', '20', '--start-delay', '0.5', '--duration', '21',
         '--out', str(work / 'replay'))
     # The figures of docs/identification.md, at a lower resolution than identify's own.
     plots.DPI = 80
-    axis, fit = load_recordings([work / 'excite' / 'bag'], None)
+    axis, fitted = load_recordings([work / 'excite' / 'bag'], None)
     _, held_out = load_recordings([work / 'held_out' / 'bag'], axis)
     bench = load_bench(work / 'identified.yaml')
+    own = score(load_bench(rig), axis, held_out[0], math.inf)
+    print('the true rig on the held-out bag, free-run NRMSE [%]:',
+          ', '.join(f'{k} {100 * v:.3f}' for k, v in own.items()), flush=True)
     figures = Path('docs/figures')
     plot_fit(bench, BenchParams(), axis,
-             [('fit: excitation bag (smc_ff_sigmoid, offset 0.2 m)', fit[0])], 1.0,
-             figures / 'identification_fit.png')
+             [('fit: excitation bag (smc_ff_sigmoid, offset 0.2 m)', fitted[0])], 1.0,
+             figures / f'identification_{figure}fit.png')
     plot_fit(bench, BenchParams(), axis,
              [('held-out bag (linear, offset 0.15 m), free run', held_out[0])], math.inf,
-             figures / 'identification_validation.png')
+             figures / f'identification_{figure}validation.png')
+
+
+if __name__ == '__main__':
+    work = Path(sys.argv[1] if len(sys.argv) > 1 else 'runs/identification_example')
+    if work.exists():
+        shutil.rmtree(work)
+    example(work / 'constant_supply', rig_bench(), ','.join(DEFAULT_FIT), '')
+    example(work / 'sagging_supply', sagging_rig_bench(),
+            ','.join((*DEFAULT_FIT, 'offsets', 'pump')), 'supply_')

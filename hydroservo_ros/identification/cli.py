@@ -63,9 +63,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='score the identified bench on this bag, not used by the fit '
                              '(repeatable)')
     parser.add_argument('--pass-nrmse', type=float, default=PASS_NRMSE,
-                        help='verdict with --validate: PASS when every held-out free-run '
-                             'position NRMSE is at most this and at most '
-                             f"{PASS_MARGIN:g} x the start bench's (default: %(default)s)")
+                        help='verdict with --validate: PASS when the free-run NRMSE of '
+                             'every channel of every held-out bag is at most this, and the '
+                             f"position's at most {PASS_MARGIN:g} x the start bench's "
+                             '(default: %(default)s)')
     parser.add_argument('--max-ci', type=float, default=0.1,
                         help='not identifiable when the 95 %% interval exceeds +- this fraction '
                              'of the estimate (default: %(default)s)')

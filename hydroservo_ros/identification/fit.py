@@ -974,9 +974,9 @@ def _nrmse_table(title: str, scores: dict[str, dict[str, float]],
     return '\n'.join(lines)
 
 
-#: Default PASS threshold of the held-out free-run position NRMSE.
-PASS_NRMSE = 0.02
-#: PASS also needs the identified bench's NRMSE at most this fraction of the start bench's.
+#: Default PASS threshold of the held-out free-run NRMSE, every channel.
+PASS_NRMSE = 0.05
+#: PASS also needs the identified bench's position NRMSE at most this fraction of the start's.
 PASS_MARGIN = 0.5
 
 
@@ -985,29 +985,33 @@ class Verdict:
     """Whether the identified bench reproduces held-out bags (:func:`judge`).
 
     Attributes:
-        passed: Every held-out free-run position NRMSE within ``threshold`` and at most
-            ``margin`` times the start bench's.
-        identified: Free-run position NRMSE of the identified bench per held-out recording.
+        passed: On every held-out bag, the free-run NRMSE of every channel within
+            ``threshold``, and the position's at most ``margin`` times the start bench's.
+        identified: Free-run NRMSE per held-out recording and channel, identified bench.
         start: The same for the start bench.
         threshold: PASS threshold of the NRMSE.
-        margin: Largest ratio identified / start for PASS.
+        margin: Largest position ratio identified / start for PASS.
         cause: The likely cause of a FAIL (empty for a PASS).
     """
 
     passed: bool
-    identified: dict[str, float]
-    start: dict[str, float]
+    identified: dict[str, dict[str, float]]
+    start: dict[str, dict[str, float]]
     threshold: float
     margin: float
     cause: str = ''
 
     def line(self) -> str:
-        """Return the one-line verdict (and the likely cause of a FAIL)."""
-        worst = max(self.identified, key=lambda k: self.identified[k])
-        text = (f'{"PASS" if self.passed else "FAIL"}: held-out free-run position NRMSE '
-                f'{100 * self.identified[worst]:.2f} % identified / '
-                f'{100 * self.start[worst]:.2f} % start bench (PASS needs <= '
-                f'{100 * self.threshold:g} % and <= {self.margin:g} x start)')
+        """Return the one-line verdict (and the likely cause of a FAIL on a second line)."""
+        worst = max(self.identified, key=lambda k: max(self.identified[k].values()))
+
+        def cells(row: dict[str, float]) -> str:
+            return ' / '.join(f'{100 * row[ch]:.2f}' for ch in CHANNELS)
+
+        text = (f'{"PASS" if self.passed else "FAIL"}: held-out free-run NRMSE [%] '
+                f'(position / P1 / P2) {cells(self.identified[worst])} identified, '
+                f'{cells(self.start[worst])} start bench (PASS needs each <= '
+                f'{100 * self.threshold:g} % and position <= {self.margin:g} x start)')
         return text if self.passed else f'{text}\nlikely cause: {self.cause}'
 
 
@@ -1066,21 +1070,20 @@ def likely_cause(bench: BenchParams, axis: str, recordings: Sequence[Recording],
 
 def judge(result: Result, held_out: Sequence[Recording], threshold: float = PASS_NRMSE,
           margin: float = PASS_MARGIN) -> Verdict:
-    """Return the verdict on ``result`` from held-out recordings (free runs of position).
+    """Return the verdict on ``result`` from free runs of held-out recordings.
 
     Raises:
         ValueError: no held-out recording.
     """
     if not held_out:
         raise ValueError('a verdict needs at least one held-out recording')
-    ident = {r.name: score(result.bench, result.axis, r, math.inf)['position']
-             for r in held_out}
-    start = {r.name: score(result.start_bench, result.axis, r, math.inf)['position']
-             for r in held_out}
-    passed = all(ident[k] <= threshold and ident[k] <= margin * start[k] for k in ident)
+    ident = {r.name: score(result.bench, result.axis, r, math.inf) for r in held_out}
+    start = {r.name: score(result.start_bench, result.axis, r, math.inf) for r in held_out}
+    passed = all(max(ident[k].values()) <= threshold
+                 and ident[k]['position'] <= margin * start[k]['position'] for k in ident)
     cause = ''
     if not passed:
-        if all(start[k] <= threshold for k in start):
+        if all(max(start[k].values()) <= threshold for k in start):
             cause = 'the start bench already reproduces the held-out bags: nothing to improve'
         else:
             key, channel, rho = likely_cause(result.bench, result.axis, held_out,
