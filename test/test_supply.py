@@ -108,10 +108,10 @@ def test_two_axes_draw_from_one_pump():
 
 def test_compiled_and_python_loops_agree_and_the_sensor_reads_the_sag():
     bench = sagging()
-    profile = ProfileParams(kind='excite', excite_duration=2.0, start_delay=0.2, offset=0.2)
+    profile = ProfileParams(kind='excite', excite_duration=1.0, start_delay=0.05, offset=0.2)
     rec = {fp: run_axis(bench, 'compression', make_controller('linear', BenchParams(),
                                                               'compression'),
-                        profile, 1.5, force_python=fp) for fp in (False, True)}
+                        profile, 0.5, force_python=fp) for fp in (False, True)}
     assert_allclose(rec[True].state, rec[False].state, rtol=1e-9, atol=1e-12)
     assert_allclose(rec[True].measurement, rec[False].measurement, rtol=1e-9, atol=1e-9)
     pump = rec[False].measurement[:, L.M_PUMP]

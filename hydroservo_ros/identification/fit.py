@@ -32,6 +32,11 @@ leakage), bounded by the allowed ranges of :mod:`hydroservo_ros.model.parameters
 covariance comes from the Jacobian at the optimum, inflated for the correlation of the
 residuals in time; a parameter whose 95 % interval is too wide is reported as not identifiable,
 kept at its start value, and the others are fitted again without it.
+
+A recorded pump pressure is the replay's supply (:func:`supply_signal`), and the pump curve
+of ``supply.model: pump_relief`` is fitted to it (:class:`PumpProblem`); the chamber pressure
+sensor offsets are part of the replay (:func:`_replay`). :func:`judge` gives the verdict on
+held-out recordings.
 """
 
 from __future__ import annotations
@@ -703,6 +708,10 @@ def identify(bench: BenchParams, axis: str, recordings: Sequence[Recording],
              report_rho: float = 0.9, verbose: int = 0) -> Result:
     """Fit the bench parameters ``fit`` of ``axis`` to ``recordings``.
 
+    When every recording has the pump sensor, the replay follows it and the supply parameters
+    are not output-error fitted: a constant supply gets the measured mean, and ``pump``
+    parameters are fitted to the recorded supply (:class:`PumpProblem`).
+
     Args:
         bench: Start bench: every value not fitted, and the start of the fitted ones.
         axis: 'compression' or 'traction'.
@@ -718,7 +727,8 @@ def identify(bench: BenchParams, axis: str, recordings: Sequence[Recording],
         verbose: scipy's verbosity.
 
     Raises:
-        ValueError: unknown parameters, or no usable data.
+        ValueError: unknown parameters, no usable data, only supply parameters with a pump
+            sensor, or ``pump`` without one on a constant-supply start bench.
     """
     names = resolve_fit(fit)
     bench.axis(axis)
