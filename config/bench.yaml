@@ -1,8 +1,8 @@
 # Parameters of the simulated hydraulic bench (the model of docs/model.md), and the ROS
 # parameter file of the plant_sim node:
 #   ros2 run hydroservo_ros plant_sim --ros-args --params-file config/bench.yaml
-# Units are SI (m, m/s, Pa absolute, N, s). Write floats with a signed exponent (1.0e+5):
-# PyYAML reads 1.0e5 as a string, and the loader rejects it with a message saying so.
+# Units are SI (m, m/s, Pa absolute, N, s). Numbers are read as rcl reads them, by the
+# node and offline alike: 1.2e9 and 1.0e+5 are floats, an int is taken where a float is.
 # Regenerate with: python tools/write_bench_yaml.py
 plant_sim:
   ros__parameters:

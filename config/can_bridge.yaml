@@ -2,11 +2,11 @@
 # the rig emulator (hydroservo_ros.can.emulator.EmulatorParams). Nested maps become dotted
 # parameter names (mapping.compression.command.message). Units: s, Hz, bit/s.
 # Frame layouts live only in the DBC; this file names messages and signals.
-# Write numbers with an exponent sign (1.0e+5, 1.0e-3): PyYAML reads 1.0e5 as a string.
+# Numbers are read as rcl reads them (1.0e5, 1.0e+5 and 1e-3 are floats).
 can_bridge:
   ros__parameters:
     # executor (events | single, read-only, default events) is not set here, so that
-    # `-p executor:=single` works with this file (a node's own section beats -p): events
+    # `-p executor:=single` works before or after this file on the command line: events
     # spins rclpy's EventsExecutor (about 1/4 of the CPU at 1 kHz), single the
     # SingleThreadedExecutor.
     # SCHED_FIFO priority of every thread of the bridge (read-only; 0: the default scheduler).

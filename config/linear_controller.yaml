@@ -1,11 +1,11 @@
 # ROS 2 parameter file of the linear_controller node: the P-PI cascade of paper section 3.2
 # (Figure 1), hydroservo_ros.control.linear.LinearParams. The lockstep runner, the compare
-# command and the ROS node all read this file. Units are SI. Write floats with a signed
-# exponent (1.0e+5): PyYAML reads 1.0e5 as a string.
+# command and the ROS node all read this file. Units are SI; numbers are
+# read as rcl reads them (1.0e5 and 1.0e+5 are floats).
 linear_controller:
   ros__parameters:
     # executor (events | single, read-only, default events) is not set here, so that
-    # `-p executor:=single` works with this file (a node's own section beats -p): events
+    # `-p executor:=single` works before or after this file on the command line: events
     # spins rclpy's EventsExecutor (about 1/4 of the CPU at 1 kHz), single the
     # SingleThreadedExecutor.
     # clock_mode (realtime | lockstep, read-only, default realtime) is not set here either:
@@ -31,8 +31,8 @@ linear_controller:
     # recovery_time, auto_reset, diagnostics_period) keep their defaults unless set with -p;
     # see docs/ros.md.
     # axis (compression | traction, read-only, default compression) is deliberately not set
-    # here: a node's own section in a parameter file beats -p on the command line, so
-    # leaving it out is what makes `-p axis:=traction` work with this file.
+    # here, so `-p axis:=traction` works with this file, before or after it on the
+    # command line.
     # a measurement or reference older than this gives the neutral command;
     # allowed [0.001, 10] s
     stale_timeout: 5.0e-2

@@ -9,7 +9,7 @@
 plant_sim:
   ros__parameters:
     # executor (events | single, read-only, default events) is not set here, so that
-    # `-p executor:=single` works with this file (a node's own section beats -p): events
+    # `-p executor:=single` works before or after this file on the command line: events
     # spins rclpy's EventsExecutor (about 1/4 of the CPU at 1 kHz), single the
     # SingleThreadedExecutor.
     # clock_mode (realtime | lockstep, read-only, default realtime) is not set here either:

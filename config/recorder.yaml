@@ -6,13 +6,12 @@
 recorder:
   ros__parameters:
     # executor (events | single, read-only, default events) is not set here, so that
-    # `-p executor:=single` works with this file (a node's own section beats -p): events
+    # `-p executor:=single` works before or after this file on the command line: events
     # spins rclpy's EventsExecutor (about 1/4 of the CPU at 1 kHz), single the
     # SingleThreadedExecutor.
     # output (the bag directory to create, must not exist; default '': hydroservo_<date>_<time>
-    # in the working directory) is deliberately not set here: a node's own section in a
-    # parameter file beats -p on the command line, so leaving it out is what makes
-    # `-p output:=runs/my_run` work with this file.
+    # in the working directory) is deliberately not set here, so `-p output:=runs/my_run`
+    # works with this file, before or after it on the command line.
     # mcap (rosbag2 Jazzy default) or sqlite3
     storage: mcap
     # topics of the table (hydroservo_ros/topics.py), separated by commas or spaces;

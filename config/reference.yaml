@@ -2,19 +2,19 @@
 #   ros2 run hydroservo_ros reference --ros-args --params-file config/reference.yaml
 # The profile keys (profile.*) can be changed at run time, e.g.
 #   ros2 param set /reference profile.kind step
-# Units: m, m/s, Hz, s. Write floats with a signed exponent (1.0e+5).
+# Units: m, m/s, Hz, s.
 reference:
   ros__parameters:
     # executor (events | single, read-only, default events) is not set here, so that
-    # `-p executor:=single` works with this file (a node's own section beats -p): events
+    # `-p executor:=single` works before or after this file on the command line: events
     # spins rclpy's EventsExecutor (about 1/4 of the CPU at 1 kHz), single the
     # SingleThreadedExecutor.
     # clock_mode (realtime | lockstep, read-only, default realtime) is not set here either:
     # `-p clock_mode:=lockstep -p use_sim_time:=true` (or sim.launch.py clock:=lockstep)
     # runs the node in the lockstep graph of docs/ros.md.
     # axis (compression | traction, read-only, default compression) is deliberately not set
-    # here: a node's own section in a parameter file beats -p on the command line, so
-    # leaving it out is what makes `-p axis:=traction` work with this file.
+    # here, so `-p axis:=traction` works with this file, before or after it on the
+    # command line.
     # publishing rate = control rate; allowed [1, 10000] Hz
     rate: 1000.0
     # bench parameter file whose cylinder stroke clamps the profile; empty: the shipped

@@ -28,6 +28,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from pathlib import Path
+import re
 import textwrap
 import typing
 from typing import Any, Callable, Iterator, Mapping, TypeVar
@@ -108,9 +109,8 @@ def check_value(name: str, value: Any, kind: Any, spec: ParamSpec) -> Any:
     if kind is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             hint = ''
-            if isinstance(value, str):
-                hint = (' (PyYAML reads numbers like 1.0e5 as strings: write 1.0e+5)'
-                        if 'e' in value.lower() else '')
+            if isinstance(value, str) and rcl_scalar(value) != value:
+                hint = ' (a quoted number is a string: write it without quotes)'
             raise ParameterError(
                 f'parameter {name} = {value!r} is a {type(value).__name__}, expected a number '
                 f'in {spec.range_text()}{hint}')
@@ -235,39 +235,153 @@ def iter_specs(cls: type, prefix: str = '') -> Iterator[tuple[str, Any, ParamSpe
             yield prefix + f.name, kind, f.metadata['spec'], getattr(default_obj, f.name)
 
 
-def read_ros_params(path: str | Path, node_name: str) -> dict[str, Any]:
-    """Read the ``ros__parameters`` of ``node_name`` (or ``/**``) from a ROS params file.
+#: Plain scalars rcl's parameter parser reads as bools (rcl_yaml_param_parser, get_value).
+_RCL_TRUE = frozenset('Y y yes Yes YES true True TRUE on On ON'.split())
+_RCL_FALSE = frozenset('N n no No NO false False FALSE off Off OFF'.split())
+#: strtol(value, 0): decimal, octal (leading 0) or hexadecimal (0x), with a sign.
+_RCL_INT = re.compile(r'[+-]?(0[xX][0-9a-fA-F]+|0[0-7]*|[1-9][0-9]*)')
+#: strtod's decimal form and its inf / nan words, and YAML's .inf / .nan.
+_RCL_FLOAT = re.compile(r'[+-]?((\d+\.?\d*|\.\d+)([eE][+-]?\d+)?|inf(inity)?|nan)',
+                        re.IGNORECASE)
+_RCL_YAML_FLOAT = {'.nan': math.nan, '.NaN': math.nan, '.NAN': math.nan}
+_RCL_YAML_FLOAT.update({f'{sign}.{word}': (-math.inf if sign == '-' else math.inf)
+                        for sign in ('', '+', '-') for word in ('inf', 'Inf', 'INF')})
 
-    Returns:
-        The nested mapping of parameters (empty if the node has none).
+
+def rcl_scalar(text: str) -> Any:
+    """Return the value of a plain YAML scalar as rcl's parameter parser reads it.
+
+    rcl does not follow YAML 1.1 as PyYAML does: ``1.2e9`` is a float and ``null`` a
+    string. In its order: a bool, an int (``strtol``, base 0), a float (``strtod``), else
+    the string itself. None for an empty scalar (rcl refuses it: "No value").
+    """
+    if text == '':
+        return None
+    if text in _RCL_TRUE or text in _RCL_FALSE:
+        return text in _RCL_TRUE
+    if _RCL_INT.fullmatch(text):
+        body = text.lstrip('+-')
+        base = 16 if body[:2] in ('0x', '0X') else 8 if body.startswith('0') else 10
+        value = -int(body, base) if text.startswith('-') else int(body, base)
+        if -2 ** 63 <= value < 2 ** 63:
+            return value          # out of int64 range strtol fails and strtod takes it
+    if text in _RCL_YAML_FLOAT:
+        return _RCL_YAML_FLOAT[text]
+    if _RCL_FLOAT.fullmatch(text):
+        return float(text)
+    return text
+
+
+def _rcl_value(node: yaml.Node) -> Any:
+    if isinstance(node, yaml.MappingNode):
+        return {_rcl_value(key): _rcl_value(value) for key, value in node.value}
+    if isinstance(node, yaml.SequenceNode):
+        return [_rcl_value(item) for item in node.value]
+    return rcl_scalar(node.value) if node.style is None else node.value
+
+
+def load_ros_yaml(path: str | Path) -> Any:
+    """Read a ROS parameter file's YAML with rcl's scalar types (:func:`rcl_scalar`).
+
+    What a node is given from the file and what the offline commands read from it are then
+    the same values: ``bulk_modulus: 1.2e9`` is a float for both, ``'1.2e9'`` a string.
 
     Raises:
-        ParameterError: if the file is not a ROS parameter file.
+        ParameterError: the file cannot be read or is not valid YAML (naming the file).
     """
     path = Path(path)
     try:
-        doc = yaml.safe_load(path.read_text())
+        text = path.read_text()
     except OSError as exc:
         raise ParameterError(f'{path}: cannot read the parameter file: '
-                             f'{exc.strerror or exc}') from exc
+                             f'{exc.strerror or exc}') from None
+    try:
+        node = yaml.compose(text, Loader=yaml.SafeLoader)
+    except yaml.MarkedYAMLError as exc:
+        mark = exc.problem_mark or exc.context_mark
+        where = f' at line {mark.line + 1}, column {mark.column + 1}' if mark else ''
+        raise ParameterError(f'{path}: not valid YAML{where}: '
+                             f'{exc.problem or exc.context}') from None
     except yaml.YAMLError as exc:
-        raise ParameterError(f'{path}: not valid YAML: {exc}') from exc
-    if not isinstance(doc, Mapping):
-        raise ParameterError(f'{path}: not a ROS parameter file (expected "{node_name}: '
-                             'ros__parameters: ...")')
+        raise ParameterError(f'{path}: not valid YAML: {exc}') from None
+    return None if node is None else _rcl_value(node)
+
+
+def node_sections(doc: Any, path: str | Path) -> dict[str, Mapping[str, Any]]:
+    """Return the node sections of a parameter file: node name -> its ``ros__parameters``.
+
+    A namespace may nest the node's key (``bench: plant_sim: ros__parameters:``): its name
+    is then ``/bench/plant_sim``.
+
+    Raises:
+        ParameterError: the file is empty, not a mapping, or a section has no
+            ``ros__parameters`` (naming the file).
+    """
+    if not isinstance(doc, Mapping) or not doc:
+        raise ParameterError(f'{path}: not a ROS parameter file (empty or not a mapping; '
+                             'expected "<node>: ros__parameters: ...")')
+    sections: dict[str, Mapping[str, Any]] = {}
+
+    def visit(mapping: Mapping[str, Any], prefix: str) -> None:
+        for key, value in mapping.items():
+            name = f'{prefix}/{str(key).strip("/")}' if prefix else str(key)
+            if isinstance(value, Mapping) and 'ros__parameters' in value:
+                params = value['ros__parameters']
+                if params is not None and not isinstance(params, Mapping):
+                    raise ParameterError(f'{path}: ros__parameters of {name!r} is not a '
+                                         'mapping')
+                sections[name] = params or {}
+            elif isinstance(value, Mapping) and value:
+                visit(value, name)
+            else:
+                raise ParameterError(f'{path}: not a ROS parameter file: {name!r} has no '
+                                     'ros__parameters (expected "<node>: ros__parameters: '
+                                     '...")')
+    visit(doc, '')
+    return sections
+
+
+def section_matches(section: str, node_name: str, namespace: str = '/') -> bool:
+    """Return True if a parameter file's section applies to node ``namespace/node_name``.
+
+    rcl's rules: ``/**`` matches every node, ``*`` one name token, ``**`` any number of
+    them; a section without a leading slash is absolute.
+    """
+    full = '/'.join(t for t in (namespace.strip('/'), node_name) if t)
+    tokens = {'*': '[^/]+', '**': '.*'}
+    pattern = '/'.join(tokens.get(t, re.escape(t)) for t in section.strip('/').split('/'))
+    pattern = pattern.replace('/.*', '(/.*)?').replace('.*/', '(.*/)?')
+    return re.fullmatch(pattern, full) is not None
+
+
+def read_ros_params(path: str | Path, node_name: str) -> dict[str, Any]:
+    """Read the ``ros__parameters`` of ``node_name`` from a ROS params file.
+
+    The file is read as rcl reads it (:func:`load_ros_yaml`); every section that applies
+    to the node (``/**``, its name, ``/<name>``, wildcards: :func:`section_matches`) is
+    merged in file order.
+
+    Returns:
+        The nested mapping of parameters (empty if the node's sections are).
+
+    Raises:
+        ParameterError: if the file is not a ROS parameter file, has no section for the node
+            or a parameter without a value.
+    """
+    sections = node_sections(load_ros_yaml(path), path)
     merged: dict[str, Any] = {}
     found = False
-    for key in ('/**', node_name, '/' + node_name):
-        section = doc.get(key)
-        if section is None:
-            continue
-        if not isinstance(section, Mapping) or 'ros__parameters' not in section:
-            raise ParameterError(f'{path}: section {key!r} has no ros__parameters')
-        found = True
-        merged.update(flatten_mapping(section['ros__parameters'] or {}))
+    for key, params in sections.items():
+        if section_matches(key, node_name):
+            found = True
+            merged.update(flatten_mapping(params))
     if not found:
         raise ParameterError(f'{path}: no section for node {node_name!r} (sections: '
-                             f'{", ".join(map(str, doc))})')
+                             f'{", ".join(sections)})')
+    empty = sorted(name for name, value in merged.items() if value is None)
+    if empty:
+        raise ParameterError(f'{path}: parameter(s) {", ".join(empty)} of {node_name!r} have '
+                             "no value (write '' for an empty string)")
     return _unflatten(merged)
 
 

@@ -223,8 +223,8 @@ def collect_diagnostics(ros: Any) -> list[Any]:
 def params_file(directory: Path, path: Path, section: str, **values: Any) -> Path:
     """Write a copy of parameter file ``path`` with ``values`` set in ``section``; return it.
 
-    For options a test needs away from the shipped file (a node's own section in a file
-    beats ``-p``, so -p cannot override what the file sets).
+    For options a test needs away from the shipped file, in the file itself (``ros_args``
+    puts ``-p`` after the files, where it would override them too).
     """
     import yaml
     doc = yaml.safe_load(path.read_text())

@@ -323,7 +323,7 @@ def write_params(tmp_path: Path, body: str) -> Path:
 
 def test_parameter_file_errors_are_explicit(tmp_path):
     path = write_params(tmp_path, '    command_timeout: 1.0e5\n')
-    with pytest.raises(ParameterError, match=r'command_timeout.*1\.0e\+5'):
+    with pytest.raises(ParameterError, match=r'command_timeout = 100000\.0 outside .*0\.001, 1'):
         load_bridge_params(path)
     path = write_params(tmp_path, '    command_timout: 0.1\n')
     with pytest.raises(ParameterError, match='unknown parameter.*command_timout'):

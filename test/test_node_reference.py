@@ -179,7 +179,7 @@ def test_clamped_to_the_stroke(ros, processes):
     proc, references, diagnostics = _process(ros, processes)
     _plant_runs(ros)
     assert proc.wait_for_output('profile time starts', timeout=10.0)
-    # (-p cannot override keys of the file's own section: rcl gives the section precedence)
+    # (set at run time: the profile restarts from the change)
     out = ros.set_parameters('reference', {'profile.offset': 0.39, 'profile.start_delay': 0.0})
     assert out == ['Set parameter successful'] * 2
     after = time.time_ns()

@@ -66,7 +66,7 @@ def test_topics_types_and_qos_match_the_table(ros):
 
 
 def test_axis_from_the_command_line(ros):
-    # The file leaves axis unset, so -p axis:=... works (a file's node section beats -p).
+    # The file leaves axis unset, so -p axis:=... works wherever it stands.
     node = ros.start(SmcControllerNode, YAML, axis='traction')
     assert node.axis == 'traction'
     check_endpoints(

@@ -154,9 +154,8 @@ class Bench:
 
     def __init__(self, share: Path, tmp: Path) -> None:
         config = share / 'config'
-        # python-can's in-process 'virtual' bus instead of the rig's socketcan. A second file
-        # overrides the shipped one; -p interface:=virtual would not, the node's own section
-        # of a parameter file beats -p.
+        # python-can's in-process 'virtual' bus instead of the rig's socketcan: a second file
+        # after the shipped one overrides it (a later value in the same can_bridge section).
         virtual = tmp / 'can_bridge_virtual.yaml'
         virtual.write_text('can_bridge:\n  ros__parameters:\n    interface: virtual\n'
                            '    channel: hydroservo_cli_test\n')

@@ -73,9 +73,9 @@ from hydroservo_ros.can.bridge import (BridgeParams, default_config_dir, load_br
                                        open_bus, resolve_config_file)
 from hydroservo_ros.can.codec import BusMapping, FrameCodec, FrameStatus, load_database
 from hydroservo_ros.model.measurement import AXES, AxisMeasurement
-from hydroservo_ros.params import from_mapping, load_params, param, ParameterError
+from hydroservo_ros.params import (from_mapping, load_params, load_ros_yaml, node_sections,
+                                   param, ParameterError, section_matches)
 from hydroservo_ros.scheduling import set_realtime_priority
-import yaml
 
 NODE_NAME = 'rig_emulator'
 #: Rig states of the status frame (VAL_ table of RigState in config/bench.dbc).
@@ -112,14 +112,8 @@ def load_emulator_params(path: str | Path | None = None) -> EmulatorParams:
         ParameterError: naming the file, the parameter, its value and the allowed range.
     """
     path = Path(path) if path is not None else default_config_dir() / 'can_bridge.yaml'
-    try:
-        doc = yaml.safe_load(path.read_text())
-    except OSError as exc:
-        raise ParameterError(f'{path}: cannot read the parameter file: '
-                             f'{exc.strerror or exc}') from exc
-    except yaml.YAMLError as exc:
-        raise ParameterError(f'{path}: not valid YAML: {exc}') from exc
-    if not isinstance(doc, dict) or NODE_NAME not in doc:
+    if not any(section_matches(name, NODE_NAME)
+               for name in node_sections(load_ros_yaml(path), path)):
         return EmulatorParams()
     return load_params(EmulatorParams, path, NODE_NAME)
 

@@ -96,6 +96,7 @@ import gc
 import logging
 import math
 import signal
+import sys
 import threading
 import time
 from typing import Any, Callable, Iterable, Mapping, Sequence
@@ -104,7 +105,8 @@ from hydroservo_ros import messages, topics
 from hydroservo_ros.dds_profile import apply_default_profile
 from hydroservo_ros.model.measurement import AXES
 from hydroservo_ros.nodes.options import SPIN_READ_ONLY, SpinOptions
-from hydroservo_ros.params import from_flat, iter_specs, ParameterError, ParamSpec
+from hydroservo_ros.params import (from_flat, iter_specs, load_ros_yaml, node_sections,
+                                   ParameterError, ParamSpec, section_matches)
 from hydroservo_ros.scheduling import (AffinityResult, format_cpu_list, parse_cpu_list,
                                        SchedulingResult, set_cpu_affinity,
                                        set_realtime_priority)
@@ -118,6 +120,7 @@ try:
     from rclpy.experimental import EventsExecutor
 except ImportError:     # rclpy before 7.1 (Jazzy) has no EventsExecutor
     EventsExecutor = None
+from rclpy.impl.implementation_singleton import rclpy_implementation
 from rclpy.lifecycle import LifecycleNode
 from rclpy.logging import get_logger
 from rclpy.node import Node
@@ -277,6 +280,12 @@ class ParameterGroups:
 
     def _declare(self, name: str, kind: Any, spec: ParamSpec, default: Any) -> Any:
         desc = descriptor(kind, spec, self.is_read_only(name))
+        # An int in a file or -p where a float is declared (mass: 282) is that float, as the
+        # offline loader reads the same file; rclpy would refuse it as INTEGER.
+        override = getattr(self._node, '_parameter_overrides', {}).get(name)
+        if kind is float and override is not None and type(override.value) is int:
+            return self._node.declare_parameter(name, float(override.value), desc,
+                                                ignore_override=True).value
         try:
             value = self._node.declare_parameter(name, default, desc).value
         except InvalidParameterTypeException as exc:
@@ -1052,6 +1061,49 @@ TEARDOWN_LIMIT = 10.0
 NodeFactory = tuple[str, Callable[[], Node]]
 
 
+def ros_arguments(args: Sequence[str]) -> list[tuple[str, str]]:
+    """Return the (flag, value) pairs of the ``--ros-args`` sections of ``args``."""
+    pairs: list[tuple[str, str]] = []
+    in_ros = False
+    for index, arg in enumerate(args):
+        if arg == '--ros-args':
+            in_ros = True
+        elif arg == '--':
+            in_ros = False
+        elif in_ros and arg.startswith('-') and index + 1 < len(args):
+            pairs.append((arg, args[index + 1]))
+    return pairs
+
+
+def check_params_files(args: Sequence[str], names: Sequence[str]) -> None:
+    """Check the ``--params-file`` arguments of a process's command line before rclpy starts.
+
+    rcl's own errors (a missing file, broken YAML) end ``rclpy.init`` in a traceback, and
+    rcl takes an empty file, or one whose sections name no node of the process, as no
+    parameters: every parameter would keep its default without a word. Each file is read
+    as rcl reads it and must hold a section for one of the nodes (``names``, as a
+    ``-r __node:=`` / ``-r __ns:=`` of the command line renames them), as the offline
+    loader requires.
+
+    Raises:
+        ParameterError: naming the file and what is wrong with it.
+    """
+    pairs = ros_arguments(args)
+    namespace = '/'
+    for flag, value in pairs:
+        if flag in ('-r', '--remap') and value.startswith('__node:='):
+            names = [value.split(':=', 1)[1]] * len(names)
+        elif flag in ('-r', '--remap') and value.startswith('__ns:='):
+            namespace = value.split(':=', 1)[1]
+    for path in (value for flag, value in pairs if flag == '--params-file'):
+        sections = node_sections(load_ros_yaml(path), path)
+        if not any(section_matches(section, name, namespace)
+                   for section in sections for name in names):
+            wanted = ', '.join(repr(f'{namespace.rstrip("/")}/{name}') for name in names)
+            raise ParameterError(f'{path}: no section for node {wanted} (sections: '
+                                 f'{", ".join(sections)})')
+
+
 def run_nodes(factories: Sequence[NodeFactory], args: list[str] | None = None,
               executor: str | None = None) -> int:
     """Run several nodes in one process on ONE executor, as the process's ``main()``.
@@ -1080,14 +1132,23 @@ def run_nodes(factories: Sequence[NodeFactory], args: list[str] | None = None,
         Exit code: 0 after a normal stop, 1 if the parameters of a node were invalid (logged
         in one line by the name of that node; the nodes built before it are shut down).
     """
+    name = factories[0][0] if factories else 'main'
+    try:
+        check_params_files(sys.argv if args is None else args, [n for n, _ in factories])
+    except ParameterError as exc:
+        print(f'{name}: invalid parameter file: {exc}', file=sys.stderr)
+        return 1
     # Before rclpy.init: Fast DDS reads its profile when it creates the participant.
     profile = apply_default_profile()
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    except rclpy_implementation.RCLError as exc:     # what rcl refuses beyond the check above
+        print(f'{name}: cannot start: {" ".join(str(exc).split())}', file=sys.stderr)
+        return 1
     stop = _StopFlag()
     stop.install()
     nodes: list[Node] = []
     code = 0
-    name = factories[0][0] if factories else 'main'
     if profile is not None:
         get_logger(name).info(f'Fast DDS profile {profile} (hydroservo_ros.dds_profile: '
                               'discovery announced every 0.25 s)')

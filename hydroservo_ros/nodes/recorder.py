@@ -177,7 +177,7 @@ class RecorderNode(BenchNode):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
-        from rosbags.rosbag2 import StoragePlugin, Writer
+        from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
         from rosbags.typesys import get_typestore, Stores
         self.param_groups = ParameterGroups(self, [RecorderParams],
                                             read_only=RECORDER_READ_ONLY,
@@ -194,7 +194,15 @@ class RecorderNode(BenchNode):
         self._typestore = get_typestore(Stores.ROS2_JAZZY)
         plugin = StoragePlugin.MCAP if params.storage == 'mcap' else StoragePlugin.SQLITE3
         self._writer = Writer(self.path, version=9, storage_plugin=plugin)
-        self._writer.open()
+        try:
+            self._writer.open()
+        except (OSError, WriterError) as exc:
+            cause = exc.__cause__ if isinstance(exc.__cause__, OSError) else exc
+            reason = (f'{self.path.parent} does not exist'
+                      if isinstance(cause, FileNotFoundError)
+                      else getattr(cause, 'strerror', None) or str(cause))
+            raise ParameterError(f'parameter output = {output!r}: cannot create the bag '
+                                 f'{self.path}: {reason}') from None
         self._closed = False
         self._table = topics.all_topics(AXES)
         self._connections: dict[str, Any] = {}

@@ -77,7 +77,9 @@ def parser() -> argparse.ArgumentParser:
     """Return the argument parser: the launch arguments of sim.launch.py, and --executor."""
     p = argparse.ArgumentParser(
         prog=PROG, description='plant_sim, reference(s) and controller(s) of the simulated '
-        'bench in one process on one executor; --ros-args after the options reach every node')
+        'bench in one process on one executor; --ros-args after the options reach every node',
+        epilog='Parameter files: those of sim.launch.py (--config-dir, default the shipped '
+        'config/). Nodes, launch arguments and parameters: docs/ros.md of the package source.')
     p.add_argument('--controller', choices=graph.CONTROLLERS, default='smc',
                    help='position controller (default: %(default)s)')
     p.add_argument('--variant', choices=graph.VARIANTS, default='sigmoid',
