@@ -27,7 +27,8 @@ plant_sim, plus:
 * ``auto_activate`` (default true): ``activate`` once the bridge has *configured* (only the
   configuring -> inactive transition triggers it, so a later ``ros2 lifecycle set
   /can_bridge deactivate`` is not undone). With both false, drive it by hand:
-  ``ros2 lifecycle set /can_bridge configure`` then ``activate``.
+  ``ros2 lifecycle set /can_bridge configure`` then ``activate``. The bridge's own
+  ``autostart`` parameter is always false here, whatever its file says.
 
 The can_bridge node (hydroservo_ros/nodes/can_bridge.py) is written separately; until it is
 installed this launch file stops with an error saying so.
@@ -96,7 +97,9 @@ def bridge_actions(context, directory: str) -> list:
                    or os.path.join(directory, 'can_bridge.yaml'))
     bridge = LifecycleNode(package=sim.PACKAGE, executable='can_bridge', name='can_bridge',
                            namespace='', output='screen',
-                           parameters=[bridge_parameters(context, params_file)])
+                           # The launch drives the lifecycle: never the node's autostart.
+                           parameters=[bridge_parameters(context, params_file),
+                                       {'autostart': False}])
     actions = []
     if sim.flag(context, 'auto_activate'):
         actions.append(RegisterEventHandler(OnStateTransition(

@@ -43,7 +43,8 @@ from hydroservo_ros.model.measurement import AXES
 from hydroservo_ros.model.parameters import load_bench
 from hydroservo_ros.model.plant import BenchPlant
 from hydroservo_ros.nodes.can_bridge import CanBridgeNode
-from hydroservo_ros.nodes.common import sensor_outputs
+from hydroservo_ros.nodes.common import lifecycle_state, sensor_outputs
+from hydroservo_ros.nodes.options import BRIDGE_READ_ONLY, BridgeNodeOptions
 from hydroservo_ros.nodes.plant_sim import PlantSimNode
 from hydroservo_ros.params import flatten_mapping, ParameterError, read_ros_params
 from node_checks import (BUILTIN_TOPICS, check_endpoints, check_parameters,
@@ -189,7 +190,8 @@ def bridge_statuses(arrays):
 def test_parameters_are_declared_from_the_specs_with_the_yaml_values(ros, tmp_path):
     path = bridge_file(tmp_path, channel('params'))
     node, lc = start(ros, path)
-    check_parameters(node, [BridgeParams], [(path, 'can_bridge')])
+    check_parameters(node, [BridgeParams, BridgeNodeOptions], [(path, 'can_bridge')],
+                     read_only=BRIDGE_READ_ONLY)
     assert node.params == dataclasses.replace(load_bridge_params(), interface='virtual',
                                               channel=node.params.channel, dbc_file=str(DBC))
     # the shipped file's values (other than the bus) are what the node runs with
@@ -204,6 +206,75 @@ def test_parameters_are_declared_from_the_specs_with_the_yaml_values(ros, tmp_pa
     assert node.core is None                               # nothing touches the bus yet
     assert not own_topics(node.publishers)
     assert not list(node.subscriptions) and not list(node.timers)
+
+
+# -- autostart: the lifecycle without ros2 lifecycle or launch ------------------------------------
+
+def test_autostart_configures_and_activates_at_start(ros, tmp_path):
+    path = bridge_file(tmp_path, channel('auto'), autostart=True)
+    node, lc = start(ros, path)
+    assert lifecycle_state(node) == 'active' and lc.state() == 'active'
+    command_inputs(ros)                      # its valve_cmd subscriptions are there
+    assert ros.wait_for_log('active: publishing sensors', name='can_bridge')
+
+
+def test_autostart_that_cannot_open_the_bus_fails_the_start(ros, tmp_path):
+    path = bridge_file(tmp_path, channel('auto'), autostart=True, interface='socketcan',
+                       channel='hs_no_such_can9')
+    with pytest.raises(ParameterError, match=r'autostart = True: configure failed: .+'):
+        ros.start(CanBridgeNode, path)
+
+
+@pytest.mark.slow
+def test_autostart_from_the_console_script(ros, processes, tmp_path):
+    path = bridge_file(tmp_path, channel('auto'), realtime_priority=0)
+    proc = processes(['can_bridge', '--ros-args', '--params-file', str(path),
+                      '-p', 'autostart:=true'])
+    assert proc.wait_for_output('active: publishing sensors', timeout=60.0), proc.output()
+    assert LifecycleClient(ros, NODE, timeout=60.0).state() == 'active'
+    assert proc.stop() == 0, proc.output()
+
+
+def test_rig_launch_turns_autostart_off(tmp_path):
+    # The launch file configures and activates the bridge itself; a bridge file that asks for
+    # autostart must not make it configure twice. Its command line, resolved by launch_ros,
+    # read by real rclpy.
+    import importlib.util
+    pytest.importorskip('launch_ros', reason='needs launch_ros (../shared/ros2-jazzy)')
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.signals import SignalHandlerOptions
+    from launch import LaunchContext
+    from launch.utilities import perform_substitutions
+    from launch_ros.actions import LifecycleNode
+    spec = importlib.util.spec_from_file_location('rig_launch',
+                                                  CONFIG.parent / 'launch' / 'rig.launch.py')
+    rig = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(rig)
+    context = LaunchContext()
+    for name, default, _ in rig.ARGUMENTS:
+        context.launch_configurations[name] = default
+    context.launch_configurations['bridge_params'] = str(
+        bridge_file(tmp_path, channel('launch'), autostart=True))
+    bridge = next(a for a in rig.bridge_actions(context, str(CONFIG))
+                  if isinstance(a, LifecycleNode))
+    bridge._perform_substitutions(context)
+    context.extend_locals({'ros_specific_arguments': {'ns': '__ns:=/',
+                                                      'name': '__node:=can_bridge'}})
+    args = [perform_substitutions(context, part) for part in bridge.cmd[1:]]
+    assert args[0] == '--ros-args' and args.count('--params-file') == 2, args
+    ros_context = Context()
+    rclpy.init(args=['can_bridge', *args], context=ros_context,
+               signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        node = CanBridgeNode(context=ros_context)
+        try:
+            assert node.get_parameter('autostart').value is False
+            assert lifecycle_state(node) == 'unconfigured'
+        finally:
+            node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ros_context)
 
 
 @pytest.mark.parametrize('changes, needle', [

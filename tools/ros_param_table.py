@@ -54,7 +54,7 @@ NODES = (
     ('recorder', 'config/recorder.yaml', (options.RecorderParams,),
      options.RECORDER_READ_ONLY),
     ('can_bridge', 'config/can_bridge.yaml (changes only while unconfigured)',
-     (BridgeParams,), ('',)),
+     (BridgeParams, options.BridgeNodeOptions), ('',)),
 )
 
 

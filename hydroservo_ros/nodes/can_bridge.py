@@ -18,6 +18,8 @@
     ros2 lifecycle set /can_bridge configure
     ros2 lifecycle set /can_bridge activate
 
+    can_bridge --ros-args --params-file config/can_bridge.yaml -p autostart:=true  # pip only
+
 A managed node (``rclpy.lifecycle.LifecycleNode``) over
 :class:`hydroservo_ros.can.bridge.BridgeCore`, organised as ros2_socketcan's lifecycle
 bridge nodes are: nothing touches the bus before ``configure``, nothing is forwarded to the
@@ -51,8 +53,11 @@ Parameters
     are validated at start-up (ranges, choices, cross-field checks, unknown keys, and the DBC
     file and signal mapping): the node refuses to start with an error naming the parameter.
     They take effect at ``configure``; changing one while configured is refused (``cleanup``
-    first). A relative ``dbc_file`` is resolved against the directory of the last
-    ``--params-file``, then the working directory, then the package's config/.
+    first). ``autostart`` (:class:`~hydroservo_ros.nodes.options.BridgeNodeOptions`, off by
+    default) configures and activates the node as it starts, where neither ``ros2
+    lifecycle`` nor launch is at hand; a failed transition then ends the node (exit code 1).
+    A relative ``dbc_file`` is resolved against the directory of the last ``--params-file``,
+    then the working directory, then the package's config/.
 
 Threads and timing
     With ``threaded_rx`` (the default) python-can's Notifier thread decodes the sensor
@@ -110,6 +115,7 @@ from hydroservo_ros.nodes.common import (COMMAND_QOS, CommandClock, config_text,
                                          fill_sensor_message, LATCHED_QOS, now_ns, NS_PER_S,
                                          ParameterGroups, ros_python_logger, run,
                                          sensor_outputs, SENSOR_QOS)
+from hydroservo_ros.nodes.options import BRIDGE_READ_ONLY, BridgeNodeOptions
 from hydroservo_ros.params import flatten, ParameterError
 from rclpy.clock import Clock, ClockType
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
@@ -220,17 +226,33 @@ class CanBridgeNode(LifecycleNode):
         self._entities: list[tuple[Callable[[Any], Any], Any]] = []
         self._diag_pub: Any = None
         self._types: Any = None
+        self._configure_error = ''
         try:
-            self.param_groups = ParameterGroups(self, [BridgeParams],
+            self.param_groups = ParameterGroups(self, [BridgeParams, BridgeNodeOptions],
+                                                read_only=BRIDGE_READ_ONLY,
                                                 on_change=self._on_change)
             self.params: BridgeParams = self.param_groups.objects[0]
             self.dbc_path = check_bridge_params(self.params, base_dir)
+            self.get_logger().info(
+                f'{self.params.interface}:{self.params.channel}, DBC {self.dbc_path}, commands '
+                f'at {self.params.command_rate_hz:g} Hz: unconfigured (configure opens the bus)')
+            if self.param_groups.objects[1].autostart:
+                self._autostart()
         except BaseException:
             self.destroy_node()     # now, not when Python collects it (see destroy_node)
             raise
-        self.get_logger().info(
-            f'{self.params.interface}:{self.params.channel}, DBC {self.dbc_path}, commands at '
-            f'{self.params.command_rate_hz:g} Hz: unconfigured (configure opens the bus)')
+
+    def _autostart(self) -> None:
+        """Configure and activate now (``autostart``), for a start without ros2 lifecycle.
+
+        Raises:
+            ParameterError: a transition failed (naming ``autostart`` and the reason).
+        """
+        for transition, trigger in (('configure', self.trigger_configure),
+                                    ('activate', self.trigger_activate)):
+            if trigger() != TransitionCallbackReturn.SUCCESS:
+                raise ParameterError(f'parameter autostart = True: {transition} failed: '
+                                     f'{self._configure_error or "see the log"}')
 
     # -- clocks -----------------------------------------------------------------------------
     def bridge_time(self) -> float:
@@ -260,6 +282,7 @@ class CanBridgeNode(LifecycleNode):
         try:
             core.configure()
         except (ParameterError, BridgeError) as exc:
+            self._configure_error = str(exc)
             self.get_logger().error(f'configure failed: {exc}')
             core.stop()
             return TransitionCallbackReturn.FAILURE

@@ -209,6 +209,16 @@ class RecorderParams:
                                  low=0.1, high=3600.0)
 
 
+@dataclass(frozen=True)
+class BridgeNodeOptions:
+    """Node-level parameters of can_bridge (next to the bridge core's BridgeParams)."""
+
+    autostart: bool = param(
+        False, '-', 'lab setup (pip installs have no ros2 lifecycle)',
+        'configure and activate at start, as ros2 lifecycle or a launch file would; a failed '
+        'configure ends the node. rig.launch.py sets it false and drives the lifecycle itself')
+
+
 #: Read-only parameters every node has (:class:`SpinOptions`).
 SPIN_READ_ONLY = ('executor', 'realtime_priority', 'cpu_affinity')
 #: Read-only parameters of each node (dotted names, or prefixes ending with '.'): set them in
@@ -219,3 +229,4 @@ PLANT_SIM_READ_ONLY = ('fluid.', 'supply.', 'compression.', 'traction.', 'pump_s
                        'lockstep_wait_for')
 REFERENCE_READ_ONLY = ('axis', 'bench_file', 'clock_mode')
 RECORDER_READ_ONLY = ('output', 'storage', 'topics', 'await_publishers', 'await_timeout')
+BRIDGE_READ_ONLY = ('autostart',)
