@@ -77,7 +77,6 @@ from typing import Any
 
 import pytest
 
-pytest.importorskip('rclpy', reason='needs real rclpy (ros-jazzy-rclpy)')
 
 TEST_DIR = Path(__file__).resolve().parent
 ROOT = TEST_DIR.parent
@@ -105,8 +104,9 @@ _READY = re.compile(r'^\[INFO\] \[(\d+\.\d+)\] \[smc_controller\]: .* publishes 
 
 sys.path.insert(0, str(TEST_DIR))
 from can_fault_graph import CMD_COMPRESSION, SENSOR_COMPRESSION  # noqa: E402, I100
+from requires import requires  # noqa: E402
 
-pytestmark = pytest.mark.slow
+pytestmark = [requires('rclpy'), pytest.mark.slow]
 
 
 class Frames:

@@ -36,8 +36,10 @@ from hydroservo_ros.experiment.uncertainty import (DEFAULT_UNCERTAINTY, generate
 from hydroservo_ros.model.parameters import BenchParams
 import numpy as np
 import pytest
+from requires import requires
 
-pytest.importorskip('distributed')  # CI installs the extra; see .ci/run
+pytestmark = requires('distributed')
+
 
 BENCH = BenchParams()
 SPECS = parse_specs(DEFAULT_UNCERTAINTY)

@@ -45,17 +45,13 @@ from pathlib import Path
 import sys
 import time
 
+from launch_runs import (CATALOG, check_clean_exits, compare_with_lockstep, LaunchRun,
+                         write_config)
 import pytest
+from requires import requires
+import yaml
 
-pytest.importorskip('rclpy', reason='needs real rclpy (ros-jazzy-rclpy)')
-pytest.importorskip('launch', reason='needs launch (../shared/ros2-jazzy/install.sh)')
-pytest.importorskip('launch_ros', reason='needs launch_ros (../shared/ros2-jazzy/install.sh)')
-
-from launch_runs import (CATALOG, check_clean_exits, compare_with_lockstep,  # noqa: E402, I100
-                         LaunchRun, write_config)
-import yaml  # noqa: E402
-
-pytestmark = pytest.mark.slow
+pytestmark = [requires('rclpy', 'launch', 'launch_ros'), pytest.mark.slow]
 
 GROUP = '239.74.163.3'      # IPv4 administratively scoped group, inside the namespace only
 RATE = 50.0                 # Hz: emulator sensor frames, control period 1 / RATE

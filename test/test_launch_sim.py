@@ -60,19 +60,15 @@ window. Skipped where rclpy, launch,
 launch_ros or ros2cli are missing.
 """
 
+import time
+
+from hydroservo_ros.scheduling import available_cpus
+from launch_runs import (CATALOG, check_clean_exits, compare_with_lockstep, LaunchRun,
+                         write_config)
 import pytest
+from requires import requires
 
-pytest.importorskip('rclpy', reason='needs real rclpy (ros-jazzy-rclpy)')
-pytest.importorskip('launch', reason='needs launch (../shared/ros2-jazzy/install.sh)')
-pytest.importorskip('launch_ros', reason='needs launch_ros (../shared/ros2-jazzy/install.sh)')
-
-import time  # noqa: E402, I100
-
-from hydroservo_ros.scheduling import available_cpus  # noqa: E402
-from launch_runs import (CATALOG, check_clean_exits, compare_with_lockstep,  # noqa: E402
-                         LaunchRun, write_config)
-
-pytestmark = pytest.mark.slow
+pytestmark = [requires('rclpy', 'launch', 'launch_ros'), pytest.mark.slow]
 
 AXES = ('compression', 'traction')
 

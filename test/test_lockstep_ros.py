@@ -53,10 +53,10 @@ from hydroservo_ros.params import from_mapping, read_ros_params
 from node_checks import CONFIG, ros_args
 import numpy as np
 import pytest
+from requires import requires
 
-pytestmark = pytest.mark.slow
+pytestmark = [requires('rclpy'), pytest.mark.slow]
 
-pytest.importorskip('rclpy')
 
 DURATION = 10.0      # s of simulated time compared
 PERIOD = 1.0e-3      # the bench's sensor period (config/bench.yaml: 1 kHz)

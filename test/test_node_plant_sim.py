@@ -35,8 +35,10 @@ from node_checks import (check_defaults_match_yaml, check_endpoints, check_param
                          valve_command, yaml_values)
 import numpy as np
 import pytest
+from requires import requires
 
-pytest.importorskip('rclpy')
+pytestmark = requires('rclpy')
+
 
 BENCH = CONFIG / 'bench.yaml'
 YAML = CONFIG / 'plant_sim.yaml'

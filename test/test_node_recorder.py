@@ -33,9 +33,10 @@ from node_checks import (check_defaults_match_yaml, check_endpoints, check_param
                          ros_args, valve_command)
 import numpy as np
 import pytest
+from requires import requires
 import yaml
 
-pytest.importorskip('rclpy')
+pytestmark = requires('rclpy')
 
 YAML = CONFIG / 'recorder.yaml'
 AXIS = 'compression'

@@ -34,8 +34,10 @@ from node_checks import (check_defaults_match_yaml, check_endpoints, check_param
                          ros_args)
 import numpy as np
 import pytest
+from requires import requires
 
-pytest.importorskip('rclpy')
+pytestmark = requires('rclpy')
+
 
 YAML = CONFIG / 'reference.yaml'
 AXIS = 'compression'

@@ -25,8 +25,9 @@ import signal
 import time
 
 import pytest
+from requires import requires
 
-pytest.importorskip('rclpy', reason='needs real rclpy (ros-jazzy-rclpy)')
+pytestmark = requires('rclpy')
 
 
 def test_repeated_sigint_exits_cleanly(processes):

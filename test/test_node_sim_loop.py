@@ -61,10 +61,10 @@ from hydroservo_ros.model.plant import BenchPlant
 from node_checks import CONFIG, ros_args
 import numpy as np
 import pytest
+from requires import requires
 
-pytestmark = pytest.mark.slow
+pytestmark = [requires('rclpy'), pytest.mark.slow]
 
-pytest.importorskip('rclpy')
 
 AXIS = 'compression'
 CONTROLLER = 'smc_ff_sigmoid'   # the catalog name of smc_controller.yaml (variant sigmoid)

@@ -40,8 +40,10 @@ from hydroservo_ros.nodes.smc_controller import SmcControllerNode
 from node_checks import (collect_diagnostics, CONFIG, ControllerRig, node_statuses,
                          params_file, ros_args)
 import pytest
+from requires import requires
 
-pytest.importorskip('rclpy')
+pytestmark = requires('rclpy')
+
 
 NAME = 'smc_controller'
 YAML = CONFIG / 'smc_controller.yaml'

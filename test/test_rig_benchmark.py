@@ -30,10 +30,10 @@ import subprocess
 import sys
 
 import pytest
+from requires import requires
 
-pytestmark = [pytest.mark.slow, pytest.mark.realtime]
+pytestmark = [requires('rclpy'), pytest.mark.slow, pytest.mark.realtime]
 
-pytest.importorskip('rclpy', reason='needs real rclpy (ros-jazzy-rclpy)')
 
 BURST = 2000
 

@@ -50,12 +50,12 @@ from hydroservo_ros import topics
 from hydroservo_ros.model.measurement import AXES
 from hydroservo_ros.params import flatten_mapping, iter_specs, read_ros_params
 import pytest
+from requires import requires
 from ros_harness import NodeProcess, run_ros2
 import yaml
 
-pytestmark = pytest.mark.slow
+pytestmark = [requires('rclpy'), pytest.mark.slow]
 
-pytest.importorskip('rclpy')
 
 PACKAGE = 'hydroservo_ros'
 NODES = ('plant_sim', 'reference', 'linear_controller', 'smc_controller', 'recorder',

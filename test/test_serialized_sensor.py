@@ -19,8 +19,9 @@ import random
 
 from hydroservo_ros.model.measurement import AxisMeasurement
 import pytest
+from requires import requires
 
-pytest.importorskip('rclpy')
+pytestmark = requires('rclpy')
 
 
 def _measurements(n: int, seed: int) -> list[tuple[AxisMeasurement, int]]:

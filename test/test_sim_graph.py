@@ -44,9 +44,11 @@ from hydroservo_ros.nodes.options import EXECUTORS
 from hydroservo_ros.scheduling import available_cpus
 from node_checks import SPUN
 import pytest
+from requires import requires
 from ros_harness import CONFIG
 
-pytest.importorskip('rclpy', reason='needs real rclpy (ros-jazzy-rclpy)')
+pytestmark = requires('rclpy')
+
 
 MODULE = 'hydroservo_ros.nodes.sim_graph'
 RATE = 50.0           # Hz: the signal runs (plant, reference, control period)
