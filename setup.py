@@ -16,6 +16,7 @@ data_files = [
     ('share/' + package_name, ['package.xml']),
     ('share/' + package_name + '/config', glob('config/*.yaml') + glob('config/*.dbc')
      + glob('config/*.xml')),
+    ('share/' + package_name + '/config/plotjuggler', glob('config/plotjuggler/*.xml')),
     ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
 ]
 # `ros2 run` and launch_ros look for executables in <prefix>/lib/<package>. colcon puts the
