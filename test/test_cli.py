@@ -86,6 +86,23 @@ def test_experiment_rejects_bad_options(tmp_path, capsys):
     assert 'fluid.density' in capsys.readouterr().err
 
 
+@pytest.mark.parametrize('argv, option', [
+    (['experiment', '--duration', '-5'], '--duration'),
+    (['experiment', '--period', '0'], '--period'),
+    (['compare', '--duration', '-1'], '--duration'),
+    (['smc-bounds', '--vary', '--n', '0'], '--n'),
+    (['sweep', '--n', '-3'], '--n'),
+])
+def test_bad_counts_and_times_refused_first_by_their_option(argv, option, tmp_path, capsys):
+    with pytest.raises(SystemExit) as info:
+        main([*argv, '--out', str(tmp_path / 'o')] if argv[0] != 'smc-bounds' else argv)
+    captured = capsys.readouterr()
+    assert info.value.code == 2
+    assert f'argument {option}: ' in captured.err, captured.err
+    assert captured.out == ''          # nothing computed or printed before the check
+    assert not (tmp_path / 'o').exists()
+
+
 def test_report_of_missing_bag_fails_clearly(tmp_path, capsys):
     assert main(['report', str(tmp_path / 'nothing')]) == 2
     assert 'nothing' in capsys.readouterr().err

@@ -50,6 +50,7 @@ from typing import Any, Callable, Mapping
 
 from hydroservo_ros.claim import add_force_argument, claim, OutputExistsError
 from hydroservo_ros.control.registry import make_controller
+from hydroservo_ros.experiment.options import positive_seconds
 from hydroservo_ros.experiment.profiles import ProfileParams
 from hydroservo_ros.experiment.record import AxisRecord, RunRecord
 from hydroservo_ros.experiment.runner import run_experiment
@@ -250,8 +251,11 @@ OUTPUTS = ('compare.md', 'compare.json', 'summary_*.png', 'runs')
 
 def write_results(results: list[CaseResult], out_dir: Path, bags: bool = True,
                   bench_source: str = 'config/bench.yaml', duration: float = DEFAULT_DURATION,
-                  control_period: float = 1e-3) -> dict[str, Path]:
+                  control_period: float = 1e-3,
+                  progress: Callable[[int], None] | None = None) -> dict[str, Path]:
     """Write the table, the JSON, the summary figures and one directory per run.
+
+    ``progress`` is called with the count of runs and summary figures written so far.
 
     Raises:
         hydroservo_ros.experiment.bag.BagError: a run's bag directory exists already.
@@ -276,6 +280,8 @@ def write_results(results: list[CaseResult], out_dir: Path, bags: bool = True,
                 jsonable(metrics_document(r.record, t_start)), indent=2) + '\n')
             plot_run(r.record, run_dir / FIGURE_FILE, title=title, window=(t_start, None))
         written[f'run:{r.profile}_{r.controller}'] = run_dir
+        if progress is not None:
+            progress(len(written))
     for prof in dict.fromkeys(r.profile for r in results):
         recs = {r.controller: r.axis for r in results if r.profile == prof}
         t_start = next(r.metrics['t_start_s'] for r in results if r.profile == prof)
@@ -283,6 +289,8 @@ def write_results(results: list[CaseResult], out_dir: Path, bags: bool = True,
         plot_comparison(recs, path, title=f'{prof} reference: tracking error and valve command',
                         t_start=t_start, zoom_after=duration / 2 if prof == 'step' else None)
         written[f'summary:{prof}'] = path
+        if progress is not None:
+            progress(len(written))
     md = out_dir / 'compare.md'
     md.write_text('# Controller comparison on the simulated bench\n\n'
                   f'Bench: {bench_source}; {duration:g} s runs at a {control_period * 1e3:g} ms '
@@ -305,9 +313,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--axis', default=DEFAULT_AXIS, choices=('compression', 'traction'),
                         help="simulated cylinder (default: %(default)s, the paper's 282 kg "
                              'compression load)')
-    parser.add_argument('--duration', type=float, default=DEFAULT_DURATION, metavar='S',
-                        help=f'length of each run [s] (default: {DEFAULT_DURATION:g})')
-    parser.add_argument('--control-period', type=float, default=1e-3, metavar='S',
+    parser.add_argument('--duration', type=positive_seconds, default=DEFAULT_DURATION,
+                        metavar='S', help=f'length of each run [s] (default: '
+                                          f'{DEFAULT_DURATION:g})')
+    parser.add_argument('--control-period', type=positive_seconds, default=1e-3, metavar='S',
                         help='control period of every law [s] (default: %(default)g, the '
                              "bench's 1 kHz)")
     parser.add_argument('--controllers', nargs='+', default=list(CONTROLLERS),
@@ -354,9 +363,14 @@ def run(args: argparse.Namespace) -> int:
             progress.close()
         note(f'writing {"bags, " if not args.no_bags else ""}figures and tables to '
              f'{args.out}', shown)
-        write_results(results, args.out, not args.no_bags,
-                      str(args.bench or 'config/bench.yaml'), args.duration,
-                      args.control_period)
+        writing = Progress(len(results) + len(set(args.profiles)), 'compare: writing', shown,
+                           'figure')
+        try:
+            write_results(results, args.out, not args.no_bags,
+                          str(args.bench or 'config/bench.yaml'), args.duration,
+                          args.control_period, writing)
+        finally:
+            writing.close()
     except (ValueError, BagError, OutputExistsError) as exc:
         print(f'compare: {exc}', file=sys.stderr)
         return 2

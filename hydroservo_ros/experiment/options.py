@@ -32,6 +32,17 @@ PROFILE_FIELDS = ('amplitude', 'offset', 'frequency', 'ramp_time', 'hold_time', 
                   'position_max', 'guard_margin')
 
 
+def positive_seconds(text: str) -> float:
+    """Argparse type of ``--duration`` and ``--period``: a finite time above 0 s."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'{text!r} is not a number of seconds') from None
+    if not 0.0 < value < float('inf'):
+        raise argparse.ArgumentTypeError(f'{text} s: must be a time above 0 s')
+    return value
+
+
 def add_profile_arguments(parser: argparse.ArgumentParser,
                           duration_help: str = 'simulated time [s]') -> None:
     """Add --profile, the profile parameters, --duration, --period and --t-start."""
@@ -43,9 +54,9 @@ def add_profile_arguments(parser: argparse.ArgumentParser,
         parser.add_argument('--' + name.replace('_', '-'), type=float,
                             default=getattr(defaults, name),
                             help=f'{spec.description} [{spec.unit}] (default: %(default)s)')
-    parser.add_argument('--duration', type=float, default=20.0,
+    parser.add_argument('--duration', type=positive_seconds, default=20.0,
                         help=f'{duration_help} (default: %(default)s)')
-    parser.add_argument('--period', type=float, default=1e-3,
+    parser.add_argument('--period', type=positive_seconds, default=1e-3,
                         help='control period [s] (default: %(default)s)')
     parser.add_argument('--t-start', type=float, default=None,
                         help='start of the metrics window [s] (default: after the first '

@@ -47,7 +47,7 @@ from pathlib import Path
 import shlex
 import sys
 import textwrap
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping
 
 from hydroservo_ros.claim import add_force_argument, claim, OutputExistsError
 from hydroservo_ros.control.base import KernelController
@@ -417,6 +417,20 @@ def write_outputs(result: SweepResult, out: Path, plot_kind: str = 'box',
 
 # --- command line --------------------------------------------------------------------------
 
+def variant_count(minimum: int = 1) -> Callable[[str], int]:
+    """Return the argparse type of a variant count of at least ``minimum`` (checked first)."""
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f'{text!r} is not an integer') from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f'{value}: the number of variants must be at '
+                                             f'least {minimum}')
+        return value
+    return parse
+
+
 def add_uncertainty_arguments(parser: argparse.ArgumentParser, absent: str,
                               count: str = '--n', count_default: int = 100,
                               count_help: str = 'number of variants') -> None:
@@ -437,7 +451,7 @@ def add_uncertainty_arguments(parser: argparse.ArgumentParser, absent: str,
                              '--vary without values: the default set '
                              f'{" ".join(DEFAULT_UNCERTAINTY).replace("%", "%%")}; without '
                              f'--vary: {absent}. NAME=0%% gives zero variation')
-    parser.add_argument(count, type=int, default=count_default,
+    parser.add_argument(count, type=variant_count(min(1, count_default)), default=count_default,
                         help=f'{count_help} (default: %(default)s)')
     parser.add_argument('--seed', type=int, default=0, help='seed of the variants '
                         '(default: %(default)s)')
