@@ -16,6 +16,7 @@
 
 import dataclasses
 import json
+import re
 
 from hydroservo_ros.__main__ import main
 from hydroservo_ros.analysis.metrics import axis_metrics
@@ -132,3 +133,15 @@ def test_tune_cli_proportional_file_loads(tmp_path, capsys):
 def test_tune_cli_reports_errors(tmp_path, capsys):
     assert main(['tune', '--constraint', 'chattering<1', '--out', str(tmp_path)]) == 2
     assert 'bad constraint' in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_the_progress_total_is_the_candidates_evaluated(tmp_path, capsys):
+    # COBYLA with a small maxiter uses every evaluation: the bar's total never changes.
+    rc = main(['tune', '--controller', 'proportional', '--duration', '2', '--start-delay',
+               '0.2', '--frequency', '0.5', '--maxiter', '4', '--out', str(tmp_path / 'o')])
+    assert rc == 0
+    totals = {int(t) for t in re.findall(r'\d+/(\d+) \[', capsys.readouterr().err)}
+    assert totals == {4}, totals
+    assert tune.candidate_limit('cobyla', 4, 2) == 4
+    assert tune.candidate_limit('de', 3, 2) == 4 * 7 * 2      # popsize max(5, 15 // 2) = 7

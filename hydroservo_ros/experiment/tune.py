@@ -268,6 +268,18 @@ def violation(ev: Evaluation, constraints: Sequence[Constraint]) -> float:
                      for c in constraints))
 
 
+def candidate_limit(method: str, maxiter: int, dim: int) -> int:
+    """Return the most candidates :func:`optimize` evaluates (the progress bar's total).
+
+    The start (all gains nominal) is the optimizers' first point, evaluated once: COBYLA
+    evaluates at most ``maxiter`` points, differential evolution its initial population and
+    ``maxiter`` generations of ``popsize * dim`` each.
+    """
+    if method == 'de':
+        return (int(maxiter) + 1) * max(5, 15 // dim) * dim
+    return max(1, int(maxiter))
+
+
 def best_candidate(history: Sequence[Evaluation], objective: str,
                    constraints: Sequence[Constraint]) -> Evaluation:
     """Return the feasible candidate with the lowest objective (least infeasible if none)."""
@@ -508,8 +520,7 @@ def run(args: argparse.Namespace) -> int:
             problem = Problem(base, gains, benches, profile, args.duration, args.period,
                               args.axis, t_start, args.span, args.threads or None, executor,
                               BenchSource.of(variants, bench))
-            total = args.maxiter * (max(5, 15 // len(gains)) * len(gains)
-                                    if args.method == 'de' else 1) + 1
+            total = candidate_limit(args.method, args.maxiter, len(gains))
             if executor is None:
                 compile_note('batch_kernel', not args.no_progress)
             progress = Progress(total, 'tune', not args.no_progress, 'candidate')
