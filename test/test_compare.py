@@ -22,6 +22,7 @@ without overshoot. docs/results.md compares the numbers.
 
 import argparse
 import json
+import re
 
 from hydroservo_ros.experiment import compare
 from hydroservo_ros.model.parameters import load_bench
@@ -126,7 +127,10 @@ def test_cli_writes_results(tmp_path, capsys):
     args = parser.parse_args(['--out', str(out), '--duration', '2', '--profiles', 'step',
                               'sine', '--controllers', 'linear', 'smc'])
     assert compare.run(args) == 0
-    assert 'linear' in capsys.readouterr().out
+    captured = capsys.readouterr()
+    assert 'linear' in captured.out
+    # the writing has a bar of its own: 4 run folders and 2 summary figures
+    assert re.search(r'compare: writing: .*6/6', captured.err), captured.err[-500:]
     doc = json.loads((out / 'compare.json').read_text())
     assert {(r['profile'], r['controller']) for r in doc['runs']} == {
         ('step', 'linear'), ('step', 'smc'), ('sine', 'linear'), ('sine', 'smc')}
