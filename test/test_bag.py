@@ -25,8 +25,8 @@ import hydroservo_ros
 from hydroservo_ros import messages, topics
 from hydroservo_ros.experiment import bag as bagmod
 from hydroservo_ros.experiment.bag import BagError, lost_in_transport, read_bag, write_bag
-from hydroservo_ros.experiment.outputs import (add_report_arguments, report, run_report,
-                                               write_outputs)
+from hydroservo_ros.experiment.outputs import (add_report_arguments, default_report_dir,
+                                               report, run_report, write_outputs)
 from hydroservo_ros.experiment.record import AxisRecord, RunRecord
 import numpy as np
 from numpy.testing import assert_allclose, assert_array_equal
@@ -533,6 +533,16 @@ def test_report_on_rig_bag(tmp_path, capsys):
     assert doc['metrics']['compression']['t_start_s'] == 0.5
     assert run_report(parser.parse_args([str(tmp_path / 'missing')])) == 2
     assert 'missing' in capsys.readouterr().err
+
+
+def test_report_of_a_bag_file_goes_beside_the_bag_directory(tmp_path):
+    write_rig_bag(tmp_path / 'rig')
+    (storage,) = [p for p in (tmp_path / 'rig').iterdir() if p.name != 'metadata.yaml']
+    assert default_report_dir(storage) == tmp_path / 'rig_report'
+    assert default_report_dir(tmp_path / 'rig') == tmp_path / 'rig_report'
+    loose = tmp_path / 'loose.mcap'
+    loose.write_bytes(b'')
+    assert default_report_dir(loose) == tmp_path / 'loose_report'
 
 
 @pytest.mark.slow

@@ -124,8 +124,14 @@ def report_title(bag_path: str | Path, record: RunRecord) -> str:
 
 
 def default_report_dir(bag_path: str | Path) -> Path:
-    """Return the default report directory of a bag: next to it, named ``<bagname>_report``."""
+    """Return the default report directory of a bag: next to it, named ``<bagname>_report``.
+
+    The storage file of a bag directory (``runs/demo/bag/bag.mcap``) stands for the bag: its
+    report goes beside the directory (``runs/demo/bag_report``), never into it.
+    """
     bag_path = Path(bag_path)
+    if bag_path.is_file() and (bag_path.parent / 'metadata.yaml').is_file():
+        bag_path = bag_path.parent
     stem = bag_path.name if bag_path.is_dir() else bag_path.stem
     return bag_path.parent / f'{stem}_report'
 
