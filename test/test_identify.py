@@ -22,6 +22,7 @@ by controllers designed on the nominal bench, written and read back as rosbag2 f
 
 import dataclasses
 import json
+import math
 
 from hydroservo_ros.__main__ import main
 from hydroservo_ros.control.registry import make_controller
@@ -136,6 +137,25 @@ def test_recovers_the_rig_and_reproduces_a_held_out_bag(bags):
     print(f'held-out free run, identified: {identified}, start: {start}')
     assert identified['position'] < 0.02, identified
     assert start['position'] > 0.1, start  # the nominal bench does not reproduce the rig
+
+
+def test_report_gives_the_unit_a_column_of_its_own():
+    from hydroservo_ros.identification.fit import Estimate, Result
+    estimates = [Estimate('viscous', 2000.0, 2100.0, 2000.0, 2200.0, True, False, 'N s/m'),
+                 Estimate('zeta', 1000.0, 1000.0, math.nan, math.nan, False, False, 'N s^2/m^2'),
+                 Estimate('leakage', 1.0, 1.2, 1.1, 1.3, True, True, '-')]
+    result = Result(AXIS, BenchParams(), BenchParams(), estimates, [], {}, {}, 2.0, 1.0, 1, '')
+    lines = format_report(result).splitlines()
+    header = next(line for line in lines if line.startswith('parameter'))
+    unit_at, status_at = header.index('unit'), header.index('status')
+    rows = {line.split()[0]: line for line in lines if line.split()[:1] in (
+        ['viscous'], ['zeta'], ['leakage'])}
+    assert rows['viscous'][unit_at:status_at].strip() == 'N s/m'
+    assert rows['viscous'][status_at:] == 'identified'
+    assert rows['zeta'][unit_at:status_at].strip() == 'N s^2/m^2'
+    assert rows['zeta'][status_at:].startswith('NOT IDENTIFIABLE')
+    assert rows['leakage'][unit_at:status_at].strip() == ''
+    assert rows['leakage'][status_at:] == 'identified, at a bound'
 
 
 def test_unidentifiable_parameter_is_reported_not_guessed(bags):

@@ -692,7 +692,8 @@ def format_report(result: Result) -> str:
     lines = [f'axis {result.axis}, segments of {result.horizon:g} s, '
              f'{result.evaluations} model replays, covariance x{result.inflation:.1f} for '
              'correlated residuals', '',
-             f'{"parameter":<20}{"start":>12}{"estimate":>12}{"95 % interval":>27}  status']
+             f'{"parameter":<20}{"start":>12}{"estimate":>12}{"95 % interval":>27}  '
+             f'{"unit":<12}status']
     for e in result.estimates:
         if math.isfinite(e.ci_low):
             ci = f'[{e.ci_low:.4g}, {e.ci_high:.4g}]'
@@ -701,8 +702,8 @@ def format_report(result: Result) -> str:
         status = 'identified' if e.identified else 'NOT IDENTIFIABLE (kept at start value)'
         if e.at_bound and e.identified:
             status += ', at a bound'
-        unit = f' {e.unit}' if e.unit and e.unit != '-' else ''
-        lines.append(f'{e.name:<20}{e.start:>12.4g}{e.value:>12.4g}{ci:>27}  {status}{unit}')
+        unit = e.unit if e.unit and e.unit != '-' else ''
+        lines.append(f'{e.name:<20}{e.start:>12.4g}{e.value:>12.4g}{ci:>27}  {unit:<12}{status}')
     if result.correlations:
         lines += ['', 'strongly correlated pairs (poorly identifiable together):']
         lines += [f'  {a} ~ {b}: rho = {r:+.3f}' for a, b, r in result.correlations]
