@@ -29,7 +29,8 @@ import can
 from can.interfaces.virtual import VirtualBus
 from can_checks import bridge_params, channel, CMD, drain, new_codec, peer
 from hydroservo_ros.can import emulator as emulator_cli
-from hydroservo_ros.can.bridge import BridgeCore, BridgeError, BridgeParams, BridgeState, open_bus
+from hydroservo_ros.can.bridge import (BridgeCore, BridgeError, BridgeParams, BridgeState,
+                                       open_bus, open_hint)
 from hydroservo_ros.can.codec import FrameCodec
 from hydroservo_ros.can.emulator import EmulatorParams, RigEmulator
 from hydroservo_ros.model.measurement import AXES, AxisMeasurement
@@ -760,3 +761,20 @@ def test_configure_failures_are_explicit(tmp_path):
         params.mapping, status=dataclasses.replace(params.mapping.status, message='Status')))
     with pytest.raises(ParameterError, match="mapping.status.message = 'Status'"):
         BridgeCore(wrong).configure()
+
+
+def test_a_socketcan_that_does_not_open_says_what_to_do():
+    no_can = OSError(97, 'Address family not supported by protocol')
+    assert 'no SocketCAN' in open_hint('socketcan', 'can0', no_can)
+    assert 'ip link add dev vcan3 type vcan' in open_hint('socketcan', 'vcan3', no_can)
+    assert 'no CAN interface can7' in open_hint('socketcan', 'can7', OSError(19, 'No device'))
+    assert open_hint('socketcan', 'can0', OSError(13, 'Permission denied')) == ''
+    assert open_hint('virtual', 'x', no_can) == ''
+
+
+def test_rig_emulator_without_the_interface_hints_at_the_fix(capsys):
+    # This machine has either no SocketCAN (errno 97) or no such interface (errno 19).
+    assert emulator_cli.main(['--duration', '0.1', '--channel', 'hs_no_such_can9']) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith('rig-emulator: cannot open socketcan:'), err
+    assert 'sudo ip link add dev hs_no_such_can9 type vcan' in err[0], err

@@ -290,6 +290,23 @@ def open_bus(interface: str, channel: str, bitrate: int) -> can.BusABC:
                    receive_own_messages=False, ignore_config=True)
 
 
+def open_hint(interface: str, channel: str, exc: BaseException) -> str:
+    """Return what to do when ``interface:channel`` did not open with ``exc`` ('' if unknown).
+
+    SocketCAN raises EAFNOSUPPORT (errno 97) where the kernel has no CAN support (no ``can``
+    module, a container) and ENODEV (errno 19) for an interface that does not exist.
+    """
+    errno = getattr(exc, 'errno', None)
+    if interface != 'socketcan' or errno not in (19, 97):
+        return ''
+    setup = (f'sudo modprobe vcan && sudo ip link add dev {channel} type vcan && sudo ip link '
+             f'set up {channel}')
+    why = ('this kernel has no SocketCAN (load it: sudo modprobe can; in a container, on the '
+           'host)' if errno == 97 else f'there is no CAN interface {channel}')
+    return (f'{why}; for a virtual bus: {setup}; or another python-can interface, e.g. '
+            'udp_multicast inside a network namespace (docs/can.md)')
+
+
 # --------------------------------------------------------------------------------------------
 # Small helpers
 # --------------------------------------------------------------------------------------------
@@ -555,8 +572,9 @@ class BridgeCore:
                 bus = self._bus_factory()
             except Exception as exc:  # noqa: BLE001 - any backend error
                 self._close_writer()
-                raise BridgeError(f'cannot open CAN bus {p.interface}:{p.channel}: {exc}') \
-                    from exc
+                hint = open_hint(p.interface, p.channel, exc)
+                raise BridgeError(f'cannot open CAN bus {p.interface}:{p.channel}: {exc}'
+                                  + (f': {hint}' if hint else '')) from exc
             self._stopping = False
             self._stop_event.clear()
             self._sensors_seen = self._sensor_loss = False

@@ -70,7 +70,7 @@ from typing import Protocol, Sequence
 
 import can
 from hydroservo_ros.can.bridge import (BridgeParams, default_config_dir, load_bridge_params,
-                                       open_bus, resolve_config_file)
+                                       open_bus, open_hint, resolve_config_file)
 from hydroservo_ros.can.codec import BusMapping, FrameCodec, FrameStatus, load_database
 from hydroservo_ros.model.measurement import AXES, AxisMeasurement
 from hydroservo_ros.params import (from_mapping, load_params, load_ros_yaml, node_sections,
@@ -538,8 +538,10 @@ def _run(args: argparse.Namespace, stop: _StopOnSignal) -> int:
         print(f'rig-emulator: {exc}', file=sys.stderr)
         return 2
     except (can.CanError, OSError, NotImplementedError) as exc:
-        print(f'rig-emulator: cannot open {args.interface or bridge.interface}:'
-              f'{args.channel or bridge.channel}: {exc}', file=sys.stderr)
+        interface, channel = args.interface or bridge.interface, args.channel or bridge.channel
+        hint = open_hint(interface, channel, exc)
+        print(f'rig-emulator: cannot open {interface}:{channel}: {exc}'
+              + (f': {hint}' if hint else ''), file=sys.stderr)
         return 1
     try:
         emulator = RigEmulator.from_params(plant, bridge, params, bus=bus,
