@@ -120,3 +120,16 @@ def test_parameter_tables_of_docs_ros_are_current():
     table = doc.split(ros_param_table.BEGIN, 1)[1].split(ros_param_table.END, 1)[0]
     assert table.strip() == ros_param_table.tables().strip(), \
         'run: .venv/bin/python tools/ros_param_table.py --write docs/ros.md'
+
+
+def test_readme_says_which_ament_tests_skip_and_what_the_first_run_compiles():
+    import inspect
+
+    from hydroservo_ros import progress
+    text = ' '.join(README.read_text().split())
+    for name, package in (('test_flake8.py', 'ament_flake8'),
+                          ('test_copyright.py', 'ament_copyright')):
+        assert f'`{name}` ({package})' in text
+        assert f"find_spec('{package}') is None" in (ROOT / 'test' / name).read_text()
+    assert '`compiling kernels (first run only ...)`' in text
+    assert "note('compiling kernels (first run only" in inspect.getsource(progress.compile_note)
