@@ -252,7 +252,7 @@ def test_signal_stops_the_process_with_a_final_neutral_command(ros, processes, t
     assert any(u != 0.0 for u in rig.commands()[-20:-1]), 'the node was not computing'
 
 
-@pytest.mark.parametrize('old, new, name', [('kp: 1.0', 'kp: 1', 'parameter kp'),
+@pytest.mark.parametrize('old, new, name', [('kp: 1.0', "kp: '1.0'", 'parameter kp'),
                                             ('kv: 0.108', 'kvv: 0.108', 'kvv')])
 def test_invalid_parameter_file_exits_1_naming_the_parameter(processes, tmp_path, old, new,
                                                              name):

@@ -85,7 +85,7 @@ def node_classes(node: str) -> tuple[type, ...]:
         'linear_controller': (options.ControllerNodeOptions, LinearParams),
         'smc_controller': (options.ControllerNodeOptions, SmcParams),
         'recorder': (options.RecorderParams,),
-        'can_bridge': (BridgeParams,),
+        'can_bridge': (BridgeParams, options.BridgeNodeOptions),
     }[node] + (options.SpinOptions,)        # every node: ParameterGroups adds `executor`
 
 

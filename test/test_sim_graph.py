@@ -189,7 +189,7 @@ def _check_scheduling(pid, out):
 
 def test_a_bad_parameter_of_one_node_fails_the_start_in_one_line(processes, tmp_path):
     bad = tmp_path / 'smc.yaml'
-    bad.write_text((CONFIG / 'smc_controller.yaml').read_text().replace('kp: 4.5', 'kp: 4'))
+    bad.write_text((CONFIG / 'smc_controller.yaml').read_text().replace('kp: 4.5', "kp: '4.5'"))
     proc = sim_graph(processes, '--controller-params', str(bad))
     assert proc.proc.wait(timeout=60) == 1, proc.output()
     out = proc.output()

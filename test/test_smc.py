@@ -199,7 +199,7 @@ def test_parameters_validated():
         from_mapping(SmcParams, {'variant': 'twisting'})  # super_twisting is valid now
     with pytest.raises(ParameterError, match='area_rod'):
         from_mapping(SmcParams, {'area_rod': 0.01, 'area_bottom': 0.005})
-    with pytest.raises(ParameterError, match='1.0e\\+5'):
+    with pytest.raises(ParameterError, match='tank_pressure.*quoted number'):
         from_mapping(SmcParams, {'tank_pressure': '1.0e5'})
 
 

@@ -289,7 +289,7 @@ class ParameterGroups:
         try:
             value = self._node.declare_parameter(name, default, desc).value
         except InvalidParameterTypeException as exc:
-            expected = {float: 'a floating-point number (write 5.0, not 5)', int: 'an integer',
+            expected = {float: 'a number (unquoted)', int: 'an integer',
                         bool: 'true or false', str: 'a string'}[kind]
             raise ParameterError(f'parameter {name} has the wrong type: {exc}; expected '
                                  f'{expected}, allowed {spec.range_text()}') from None
