@@ -141,9 +141,11 @@ def test_node_and_offline_read_ints_and_exponents_alike(ros, tmp_path):
     for name, value in flatten(law).items():
         got = node.get_parameter(name).value
         assert got == value and type(got) is type(value), (name, got, value)
-    # -p takes an int for a float parameter too.
+    # -p takes an int for a float parameter too; out of range it is refused by name.
     other = ros.start(SmcControllerNode, SMC, kp=6)
     assert other.get_parameter('kp').value == 6.0
+    with pytest.raises(ParameterError, match=r'parameter kp.*allowed'):
+        ros.start(SmcControllerNode, SMC, kp=-6)
 
 
 def test_node_and_offline_refuse_a_quoted_number(ros, tmp_path):

@@ -283,11 +283,13 @@ class ParameterGroups:
         # An int in a file or -p where a float is declared (mass: 282) is that float, as the
         # offline loader reads the same file; rclpy would refuse it as INTEGER.
         override = getattr(self._node, '_parameter_overrides', {}).get(name)
-        if kind is float and override is not None and type(override.value) is int:
-            return self._node.declare_parameter(name, float(override.value), desc,
-                                                ignore_override=True).value
+        as_float = kind is float and override is not None and type(override.value) is int
         try:
-            value = self._node.declare_parameter(name, default, desc).value
+            if as_float:
+                value = self._node.declare_parameter(name, float(override.value), desc,
+                                                     ignore_override=True).value
+            else:
+                value = self._node.declare_parameter(name, default, desc).value
         except InvalidParameterTypeException as exc:
             expected = {float: 'a number (unquoted)', int: 'an integer',
                         bool: 'true or false', str: 'a string'}[kind]
