@@ -50,12 +50,12 @@ from hydroservo_ros import topics
 from hydroservo_ros.model.measurement import AXES
 from hydroservo_ros.params import flatten_mapping, iter_specs, read_ros_params
 import pytest
+from requires import requires
 from ros_harness import NodeProcess, run_ros2
 import yaml
 
-pytestmark = pytest.mark.slow
+pytestmark = [requires('rclpy'), pytest.mark.slow]
 
-pytest.importorskip('rclpy')
 
 PACKAGE = 'hydroservo_ros'
 NODES = ('plant_sim', 'reference', 'linear_controller', 'smc_controller', 'recorder',
@@ -85,7 +85,7 @@ def node_classes(node: str) -> tuple[type, ...]:
         'linear_controller': (options.ControllerNodeOptions, LinearParams),
         'smc_controller': (options.ControllerNodeOptions, SmcParams),
         'recorder': (options.RecorderParams,),
-        'can_bridge': (BridgeParams,),
+        'can_bridge': (BridgeParams, options.BridgeNodeOptions),
     }[node] + (options.spin_options_for(node),)   # every node: ParameterGroups adds them
 
 
@@ -154,9 +154,8 @@ class Bench:
 
     def __init__(self, share: Path, tmp: Path) -> None:
         config = share / 'config'
-        # python-can's in-process 'virtual' bus instead of the rig's socketcan. A second file
-        # overrides the shipped one; -p interface:=virtual would not, the node's own section
-        # of a parameter file beats -p.
+        # python-can's in-process 'virtual' bus instead of the rig's socketcan: a second file
+        # after the shipped one overrides it (a later value in the same can_bridge section).
         virtual = tmp / 'can_bridge_virtual.yaml'
         virtual.write_text('can_bridge:\n  ros__parameters:\n    interface: virtual\n'
                            '    channel: hydroservo_cli_test\n')

@@ -70,10 +70,11 @@ from typing import Callable, Protocol, Sequence
 
 import can
 from hydroservo_ros.can.bridge import (BridgeParams, default_config_dir, load_bridge_params,
-                                       open_bus, resolve_config_file)
+                                       open_bus, open_hint, resolve_config_file)
 from hydroservo_ros.can.codec import BusMapping, FrameCodec, FrameStatus, load_database
 from hydroservo_ros.model.measurement import AXES, AxisMeasurement
-from hydroservo_ros.params import from_mapping, load_params, param, ParameterError
+from hydroservo_ros.params import (from_mapping, load_params, load_ros_yaml, node_sections,
+                                   param, ParameterError, section_matches)
 from hydroservo_ros.scheduling import (cpu_list_parameter, guard_runaway, parse_cpu_list,
                                        reset_scheduling, set_cpu_affinity,
                                        set_realtime_priority)
@@ -119,14 +120,8 @@ def load_emulator_params(path: str | Path | None = None) -> EmulatorParams:
         ParameterError: naming the file, the parameter, its value and the allowed range.
     """
     path = Path(path) if path is not None else default_config_dir() / 'can_bridge.yaml'
-    try:
-        doc = yaml.safe_load(path.read_text())
-    except OSError as exc:
-        raise ParameterError(f'{path}: cannot read the parameter file: '
-                             f'{exc.strerror or exc}') from exc
-    except yaml.YAMLError as exc:
-        raise ParameterError(f'{path}: not valid YAML: {exc}') from exc
-    if not isinstance(doc, dict) or NODE_NAME not in doc:
+    if not any(section_matches(name, NODE_NAME)
+               for name in node_sections(load_ros_yaml(path), path)):
         return EmulatorParams()
     return load_params(EmulatorParams, path, NODE_NAME)
 
@@ -561,8 +556,10 @@ def _run(args: argparse.Namespace, stop: _StopOnSignal) -> int:
         print(f'rig-emulator: {exc}', file=sys.stderr)
         return 2
     except (can.CanError, OSError, NotImplementedError) as exc:
-        print(f'rig-emulator: cannot open {args.interface or bridge.interface}:'
-              f'{args.channel or bridge.channel}: {exc}', file=sys.stderr)
+        interface, channel = args.interface or bridge.interface, args.channel or bridge.channel
+        hint = open_hint(interface, channel, exc)
+        print(f'rig-emulator: cannot open {interface}:{channel}: {exc}'
+              + (f': {hint}' if hint else ''), file=sys.stderr)
         return 1
     try:
         emulator = RigEmulator.from_params(plant, bridge, params, bus=bus,
