@@ -78,7 +78,6 @@ from hydroservo_ros.params import (from_mapping, load_params, load_ros_yaml, nod
 from hydroservo_ros.scheduling import (cpu_list_parameter, guard_runaway, parse_cpu_list,
                                        reset_scheduling, set_cpu_affinity,
                                        set_realtime_priority)
-import yaml
 
 NODE_NAME = 'rig_emulator'
 #: Rig states of the status frame (VAL_ table of RigState in config/bench.dbc).
