@@ -106,21 +106,3 @@ def test_a_composed_process_serves_what_its_nodes_publish_and_nothing_else():
     both = graph.published_topics(graph.sim_specs(config, axis='both'))
     assert both == (set(topics.sensor_topics()) | {topics.reference(a) for a in graph.AXES}
                     | {topics.valve_cmd(a) for a in graph.AXES})
-
-
-def test_the_dds_write_follows_the_in_process_delivery_and_is_immediate_unbound():
-    hub = IntraProcess(frozenset({'/a', '/quiet'}))
-    tasks = Tasks()
-    hub.bind(tasks)
-    events = []
-    hub.subscribe('/a', lambda data: events.append(('in-process', data)))
-    hub.publish('/a', lambda data: events.append(('dds', data)), b'1')
-    hub.publish('/quiet', lambda data: events.append(('dds', data)), b'q')   # no subscriber
-    assert events == [('dds', b'q')]
-    tasks.run()
-    assert events == [('dds', b'q'), ('in-process', b'1'), ('dds', b'1')]
-    hub.publish('/a', lambda data: events.append(('dds', data)), b'2')
-    hub.bind(None)            # the executor stopped: what waits is written, then at once
-    assert events[-1] == ('dds', b'2')
-    hub.publish('/a', lambda data: events.append(('dds', data)), b'3')
-    assert events[-1] == ('dds', b'3')

@@ -73,16 +73,14 @@ Executor
     ``(msg, MessageInfo)``: the nodes' callbacks take the message only.
 
 Scheduling
-    Every node has the read-only parameter ``realtime_priority``: 50 for the nodes of the
-    1 kHz loop (:class:`~hydroservo_ros.nodes.options.LoopSpinOptions`), 0 (the default
-    scheduler) for the others unless their file says otherwise (config/can_bridge.yaml: 50).
-    Above 0 and in real time, every thread of the process runs under SCHED_FIFO at that
-    priority from the end of the start-up on, with the runaway guard
-    (:mod:`hydroservo_ros.scheduling`), logged; where the process may not ask for it, one
-    warning says how to permit it and the node runs at the default scheduler. The read-only
-    parameter ``cpu_affinity`` ('' by default: every CPU) keeps every thread of the process on
-    the CPUs it lists (``taskset -c`` form), e.g. the 1 kHz graph on a core of its own; the
-    nodes of one process that set it must agree (a start-up error names them otherwise).
+    Every node has the read-only parameter ``realtime_priority`` (0, the default scheduler,
+    unless its file says otherwise; config/can_bridge.yaml: 50). Above 0, every thread of the
+    process runs under SCHED_FIFO at that priority from the end of the start-up on
+    (:mod:`hydroservo_ros.scheduling`), logged; where the process may not ask for it, a
+    warning says so and the node runs at the default scheduler. The read-only parameter
+    ``cpu_affinity`` ('' by default: every CPU) keeps every thread of the process on the CPUs
+    it lists (``taskset -c`` form), e.g. the 1 kHz graph on a core of its own; the nodes of
+    one process that set it must agree (a start-up error names them otherwise).
 
 Logging
     :class:`RosLogHandler` forwards Python ``logging`` records to a node's ROS logger, so a
@@ -832,12 +830,11 @@ class BytesPublisher:
         self.publish: Callable[[Any], None] = self._both if served else publisher.publish
 
     def _both(self, data: Any) -> None:
+        self.publisher.publish(data)
         if not isinstance(data, (bytes, bytearray)):    # message_payload's fallback
             from rclpy.serialization import serialize_message
-            self._hub.deliver(self.topic_name, serialize_message(data))
-            self.publisher.publish(data)
-            return
-        self._hub.publish(self.topic_name, self.publisher.publish, data)
+            data = serialize_message(data)
+        self._hub.deliver(self.topic_name, data)
 
 
 class BenchNode(Node):

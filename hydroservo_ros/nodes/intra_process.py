@@ -15,17 +15,15 @@
 """Intra-process delivery of the 1 kHz topics between the nodes of one composed process.
 
 As rclcpp's intra-process communication for composed nodes: a message that a node of the
-process publishes on a topic served here reaches the subscribers of the same process from a
-queue, not through DDS, and goes out over DDS as well (the recorder, ``ros2 topic echo`` and
-any other process get it) once they have had it: the in-process copy first, so that a sample
-reaches the controllers without waiting for the plant's nine DDS writes. The nodes subscribe
-to such a topic here instead of with DDS, so a publisher of another process on it is not
-heard: :func:`install` serves only the topics the process itself publishes (the composed
-graph's sensors, references and valve commands).
+process publishes on a topic served here goes out over DDS as usual (the recorder, ``ros2
+topic echo`` and any other process get it), and reaches the subscribers of the same process
+from a queue, not through DDS. The nodes subscribe to such a topic here instead of with
+DDS, so a publisher of another process on it is not heard: :func:`install` serves only the
+topics the process itself publishes (the composed graph's sensors, references and valve
+commands).
 
-From the queue a message costs the one thread of the composed graph its decoding, not a DDS
-take and delivery (the graph of both axes: 72 % of a core against 84 % through DDS, with no
-recorder). The queue is drained by a task of the executor
+A take through DDS cost the one thread of the composed graph 30-45 us per message; from the
+queue a message costs its decoding. The queue is drained by a task of the executor
 (``create_task``: the EventsExecutor runs it from its event queue, as it would a DDS
 message), never inside the publisher's own callback (no re-entry into the plant's tick or
 lockstep step); one drain takes only the messages queued when it starts, so the executor's
@@ -72,28 +70,13 @@ class IntraProcess:
         self._queue: deque[tuple[str, bytes]] = deque()
         self._executor: Any = None
         self._pending = False
-        self._deferred: deque[tuple[Callable[[Any], None], Any]] = deque()
         self.delivered = 0
 
     def bind(self, executor: Any) -> None:
-        """Drain the queue in ``executor``'s tasks (None: stop); what waits is drained then.
-
-        Unbound (None), the DDS writes that wait are done at once, and :meth:`publish` writes
-        at once: the nodes' final messages after the executor stopped.
-        """
+        """Drain the queue in ``executor``'s tasks (None: stop); what waits is drained then."""
         self._executor = executor
         self._pending = False
-        if executor is None:
-            self._flush()
         self.kick()
-
-    def publish(self, topic: str, write: Callable[[Any], None], data: bytes) -> None:
-        """Deliver ``data`` in-process, then write it with DDS (``write``) after the drain."""
-        if self._executor is None or not self._subscribers.get(topic):
-            write(data)
-            return
-        self.deliver(topic, data)
-        self._deferred.append((write, data))
 
     def subscribe(self, topic: str, callback: BytesCallback) -> IntraProcessSubscription:
         """Deliver the messages published in-process on ``topic`` to ``callback``."""
@@ -130,14 +113,7 @@ class IntraProcess:
             for subscription in tuple(subscribers.get(topic, ())):
                 self.delivered += 1
                 subscription.callback(data)
-        self._flush()
         self.kick()
-
-    def _flush(self) -> None:
-        deferred = self._deferred
-        while deferred:
-            write, data = deferred.popleft()
-            write(data)
 
 
 def _newest(batch: list[tuple[str, bytes]], depth: int) -> list[tuple[str, bytes]]:
