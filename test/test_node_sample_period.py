@@ -20,12 +20,12 @@ warning; stamped 20 ms apart (the rig's 2 ms frames under plant_sim's 1 ms, scal
 naming both periods and ``period_mismatch`` on /diagnostics.
 """
 
+from hydroservo_ros.nodes.smc_controller import SmcControllerNode
 from node_checks import collect_diagnostics, CONFIG, ControllerRig, node_statuses, params_file
 import pytest
+from requires import requires
 
-pytest.importorskip('rclpy')
-
-from hydroservo_ros.nodes.smc_controller import SmcControllerNode  # noqa: E402, I100
+pytestmark = requires('rclpy')
 
 NAME = 'smc_controller'
 PERIOD = 0.01

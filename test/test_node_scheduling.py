@@ -25,13 +25,13 @@ import importlib.util
 import os
 from pathlib import Path
 import shutil
-import subprocess
 import sys
 import time
 
 from hydroservo_ros.scheduling import available_cpus, DEFAULT_PRIORITY, RUNAWAY_LIMIT
 from node_checks import CONFIG, ros_args
 import pytest
+from victim import longest_stall, start_victim
 
 pytestmark = [
     pytest.mark.slow,
@@ -129,17 +129,6 @@ sys.exit(run_nodes([('spinner', SpinningNode)],
                    ['--ros-args', '-p', f'cpu_affinity:={sys.argv[1]}']))
 """
 
-#: A process at the default scheduler on CPU argv[1]: prints the longest time it did not run.
-VICTIM = r"""
-import os, sys, time
-os.sched_setaffinity(0, {int(sys.argv[1])})
-print('ready', flush=True)
-last = time.monotonic(); end = last + float(sys.argv[2]); worst = 0.0
-while last < end:
-    now = time.monotonic(); worst = max(worst, now - last); last = now
-print(worst, flush=True)
-"""
-
 
 def test_a_spinning_fifo_node_cannot_starve_its_cpu(processes, tmp_path):
     """The bound: RUNAWAY_LIMIT, then the node is demoted (logged) and the victim runs."""
@@ -148,10 +137,7 @@ def test_a_spinning_fifo_node_cannot_starve_its_cpu(processes, tmp_path):
     cpu = max(available_cpus())
     node = processes([sys.executable, '-c', SPINNING_NODE, str(cpu), '2.0'])
     assert node.wait_for_output('scheduling: SCHED_FIFO priority 50', 60.0), node.output()
-    victim = subprocess.Popen([sys.executable, '-c', VICTIM, str(cpu), '4.0'],
-                              stdout=subprocess.PIPE, text=True)
-    assert victim.stdout.readline().strip() == 'ready'
-    worst = float(victim.communicate(timeout=60)[0])
+    worst = longest_stall(start_victim(cpu, 4.0))
     assert node.wait_for_output('spin ends', 30.0), node.output()[-3000:]
     out = node.output()
     assert out.index('spin starts') < out.index('without blocking (RLIMIT_RTTIME): every thread '

@@ -28,6 +28,7 @@ from hydroservo_ros.scheduling import (AffinityResult, available_cpus, cpu_list_
                                        format_cpu_list, KILL_LIMIT, parse_cpu_list,
                                        RUNAWAY_LIMIT, SchedulingResult, set_realtime_priority)
 import pytest
+from victim import longest_stall, start_victim
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -189,18 +190,6 @@ def test_the_affinity_outcome_says_what_was_done():
     assert not refused.applied and 'running on the CPUs it had' in refused.describe()
 
 
-#: A process at the default scheduler on one CPU that records the longest time it did not
-#: run for ``argv[2]`` s (a busy loop: whatever else runs on that CPU delays it).
-VICTIM = r"""
-import os, sys, time
-os.sched_setaffinity(0, {int(sys.argv[1])})
-print('ready', flush=True)
-last = time.monotonic(); end = last + float(sys.argv[2]); worst = 0.0
-while last < end:
-    now = time.monotonic(); worst = max(worst, now - last); last = now
-print(worst, flush=True)
-"""
-
 #: A SCHED_FIFO process on the victim's CPU that spins for ``argv[3]`` s in Python, with the
 #: runaway guard (``argv[2]`` 'guard') or with SIGXCPU ignored ('ignore'): the hung callback.
 SPINNER = r"""
@@ -226,13 +215,10 @@ def _race(mode: str, spin: float) -> tuple[float, subprocess.CompletedProcess]:
     """Run SPINNER beside VICTIM on one CPU; return the victim's longest stall and the spinner."""
     cpu = max(available_cpus())
     env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get('PYTHONPATH', ''))
-    victim = subprocess.Popen([sys.executable, '-c', VICTIM, str(cpu), str(spin + 1.5)],
-                              stdout=subprocess.PIPE, text=True)
-    assert victim.stdout.readline().strip() == 'ready'
+    victim = start_victim(cpu, spin + 1.5)
     spinner = subprocess.run([sys.executable, '-c', SPINNER, str(cpu), mode, str(spin)],
                              env=env, capture_output=True, text=True, timeout=60)
-    out, _ = victim.communicate(timeout=60)
-    return float(out), spinner
+    return longest_stall(victim), spinner
 
 
 @pytest.mark.slow

@@ -73,8 +73,12 @@ def solve_supply(pa, sa, ua: float, pb, sb, ub: float, weight_b: float) -> float
     pressure to above zero at max(supply_pressure, chamber pressures).
 
     Args:
-        pa, sa, ua: Parameter vector, state and command of the first axis.
-        pb, sb, ub: The same for the second axis.
+        pa: Parameter vector of the first axis.
+        sa: State [x, v, P1, P2] of the first axis.
+        ua: Valve command of the first axis, in [-1, 1].
+        pb: Parameter vector of the second axis.
+        sb: State of the second axis.
+        ub: Valve command of the second axis.
         weight_b: 1 when the second axis draws from the pump too, 0 for one axis alone.
     """
     xa = clip_command(pa, ua)
