@@ -54,6 +54,7 @@ def test_experiment_writes_bag_metrics_and_figure(tmp_path, capsys):
     assert counts['/hydroservo/config'] == 1
 
 
+@pytest.mark.slow
 def test_report_of_an_experiment_bag_reproduces_its_metrics(tmp_path, capsys):
     out = tmp_path / 'run'
     assert main(['experiment', '--controller', 'proportional', '--profile', 'sine',

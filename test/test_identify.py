@@ -185,6 +185,7 @@ def test_a_bag_without_motion_identifies_no_flow_gain(tmp_path):
     assert result.bench.compression.valve.k1_pos == BenchParams().compression.valve.k1_pos
 
 
+@pytest.mark.slow
 def test_cli_writes_a_bench_that_experiment_and_plant_sim_accept(bags, tmp_path, capsys, ros):
     start_file = tmp_path / 'start.yaml'
     rig = rig_bench(1)

@@ -69,6 +69,7 @@ def test_plant_sim_process_stops_on_signal_with_its_final_report(ros, processes,
     assert 'stopped after' in out, out         # on_shutdown ran with the context valid
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize('signum, executor', SIGNAL_CASES)
 def test_reference_process_stops_on_signal(ros, processes, signum, executor):
     from sensor_msgs.msg import JointState
@@ -195,6 +196,7 @@ def test_composed_nodes_that_ask_for_different_cpus_fail_naming_them(ros, own_cp
     assert os.sched_getaffinity(0) == before
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(len(available_cpus()) < 2, reason='needs two CPUs to pin to one')
 def test_a_node_process_runs_every_thread_on_its_cpu_affinity(ros, processes):
     from sensor_msgs.msg import JointState

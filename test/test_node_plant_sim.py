@@ -331,6 +331,7 @@ def test_stale_and_nan_commands_mean_neutral(ros, processes):
     assert axes['traction']['values']['command'] == '0'
 
 
+@pytest.mark.slow
 def test_a_stall_is_skipped_and_reported(ros, processes):
     positions = _positions(ros)
     diagnostics = collect_diagnostics(ros)

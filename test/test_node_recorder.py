@@ -288,6 +288,7 @@ def quiet_ros(processes):
             graph.close()
 
 
+@pytest.mark.slow
 def test_await_publishers_hold_the_positions_until_they_match(quiet_ros, tmp_path):
     """The positions wait for matched command and reference publishers; then all is recorded."""
     from sensor_msgs.msg import JointState

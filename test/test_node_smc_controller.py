@@ -225,6 +225,7 @@ def test_stale_reference_gives_neutral(ros):
                                      for s in node_statuses(diagnostics, NAME)))
 
 
+@pytest.mark.slow
 def test_nan_gives_neutral_then_recovers_after_recovery_time(ros, tmp_path):
     node = ros.start(SmcControllerNode, params_file(tmp_path, YAML, NAME, recovery_time=1.0,
                                                     diagnostics_period=0.1, **CALM))

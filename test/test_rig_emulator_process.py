@@ -64,6 +64,7 @@ def wait_for_text(proc, log_path, text, timeout):
     return text in log_path.read_text(errors='replace')
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize('signum', [signal.SIGINT, signal.SIGTERM])
 def test_rig_emulator_stops_on_signal_with_summary_and_exit_code_0(tmp_path, signum):
     log_path = tmp_path / 'rig.log'
