@@ -87,8 +87,8 @@ ARGUMENTS = (
                               "default scheduler; '': the nodes' default (50; lockstep: the "
                               'default scheduler)'),
     ('cpu_affinity', '', "CPUs (taskset -c form: '1', '0-1') of every thread of plant_sim, "
-                         "the reference(s) and the controller(s); '': every CPU. On 2 cores: "
-                         'cpu_affinity:=1 recorder_cpu_affinity:=0'),
+                         "the reference(s) and the controller(s); '': every CPU (docs/ros.md: "
+                         'what pinning changes on 2 cores)'),
     ('recorder_cpu_affinity', '', "CPUs of the recorder node's threads; '': every CPU"),
     ('process', 'composed', 'composed: plant_sim, reference(s) and controller(s) in one '
                             'process on one executor (sim_graph; the same nodes and topics) '

@@ -108,9 +108,12 @@ class RosGraph:
         self._collected: dict[str, list[Any]] = {}
         self._param_clients: dict[str, Any] = {}
         from rcl_interfaces.msg import Log
-        from rclpy.qos import QoSProfile
-        self.probe.create_subscription(Log, '/rosout', self.rosout.append,
-                                       QoSProfile(depth=1000))
+        from rclpy.qos import DurabilityPolicy, QoSProfile
+        # Transient local as rcl's /rosout publishers: a line logged before discovery
+        # matched the probe (a node's first 0.5 s on a busy machine) still arrives.
+        self.probe.create_subscription(
+            Log, '/rosout', self.rosout.append,
+            QoSProfile(depth=1000, durability=DurabilityPolicy.TRANSIENT_LOCAL))
 
     def _probe_node(self) -> Any:
         from rclpy.node import Node

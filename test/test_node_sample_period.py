@@ -25,15 +25,13 @@ from node_checks import collect_diagnostics, CONFIG, ControllerRig, node_statuse
 import pytest
 from requires import requires
 
-pytestmark = requires('rclpy')
-
 NAME = 'smc_controller'
 PERIOD = 0.01
 OPTIONS = {'control_period': PERIOD, 'stale_timeout': 1.0, 'diagnostics_period': 0.1,
            'timing_monitor': False}
 TEXT = 'position samples every 20 ms'
 
-pytestmark = pytest.mark.slow
+pytestmark = [requires('rclpy'), pytest.mark.slow]
 
 
 def test_samples_at_another_period_than_control_period_warn(ros, tmp_path):

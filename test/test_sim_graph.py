@@ -36,6 +36,7 @@ DDS (the harness' probe) and its output:
 
 import os
 import random
+import re
 import signal
 import time
 
@@ -168,6 +169,12 @@ def test_composed_graph_publishes_the_graph_and_stops_with_neutral_commands(proc
                 assert len(run.commands[axis]) > counts[axis], (run, axis)
                 assert run.commands[axis][-1].effort[0] == 0.0, (run, axis)
             assert 'stopped after' in out, (run, out)      # plant_sim's final work ran too
+            # Real time: DDS written by the writer thread, every message, flushed at the stop
+            # (the neutral commands above came that way).
+            assert 'their DDS writes on a thread of their own' in out, out
+            written = re.search(r'DDS writer thread: (\d+) messages written, 0 dropped '
+                                r'\(queue full\), 0 failed', out)
+            assert written and int(written[1]) > 100, out
     finally:
         for run in runs:
             run.ros.close()
@@ -239,6 +246,8 @@ def test_lockstep_composed_graph_equals_the_in_process_run(ros, processes, tmp_p
     assert proc.stop(signal.SIGINT) == 0, proc.output()
     # The global parameter file reached plant_sim alone (the others do not know the key).
     assert f'end of run at {end:.3f} s simulated' in proc.output(), proc.output()
+    # Lockstep never idles: the DDS writes stay in the executor thread.
+    assert 'their DDS writes in the executor thread' in proc.output(), proc.output()
     assert len(positions) >= 100, len(positions)
     k = np.array([stamp_ns(m.header.stamp) for m in positions]) / (period * NS)
     j = np.rint(k).astype(int)

@@ -830,10 +830,14 @@ class BytesPublisher:
         self.publish: Callable[[Any], None] = self._both if served else publisher.publish
 
     def _both(self, data: Any) -> None:
-        self.publisher.publish(data)
-        if not isinstance(data, (bytes, bytearray)):    # message_payload's fallback
+        if not isinstance(data, bytes):    # message_payload's fallback
             from rclpy.serialization import serialize_message
             data = serialize_message(data)
+        writer = self._hub.writer
+        if writer is not None:     # the loop never waits on DDS (nodes.dds_writer)
+            writer.write(self.publisher, data)
+        else:
+            self.publisher.publish(data)
         self._hub.deliver(self.topic_name, data)
 
 
@@ -1116,7 +1120,9 @@ def spin_until_stopped(nodes: Node | Sequence[Node], stop: threading.Event,
         hub = intra_process.current()
         if hub is not None:
             logger.info(f'intra-process delivery of {len(hub.served)} topics published in '
-                        'this process (hydroservo_ros.nodes.intra_process)')
+                        'this process (hydroservo_ros.nodes.intra_process); their DDS '
+                        + ('writes on a thread of their own (nodes.dds_writer)'
+                           if hub.writer is not None else 'writes in the executor thread'))
             hub.bind(executor)      # and what the nodes published while they were built
         watcher.start()
         while context.ok() and not stop.is_set():
@@ -1259,6 +1265,13 @@ def run_nodes(factories: Sequence[NodeFactory], args: list[str] | None = None,
                 final_work(node)
             except Exception as exc:  # noqa: BLE001 - report, then still shut down
                 node.get_logger().error(f'shutdown work failed: {exc!r}')
+        hub = intra_process.current()
+        writer = hub.stop_writer() if hub is not None else None   # the neutral commands too
+        if writer is not None:
+            (get_logger(name).info if not (writer.dropped or writer.failed)
+             else get_logger(name).warning)(
+                f'DDS writer thread: {writer.written} messages written, {writer.dropped} '
+                f'dropped (queue full), {writer.failed} failed')
         # In C (no GIL needed): a hang in rmw cannot keep the process alive past the limit.
         faulthandler.dump_traceback_later(TEARDOWN_LIMIT, exit=True)
         for node in nodes:

@@ -35,6 +35,9 @@ from __future__ import annotations
 from collections import deque
 from typing import Any, Callable
 
+from hydroservo_ros.nodes import dds_writer
+from hydroservo_ros.nodes.dds_writer import DdsWriter
+
 #: A subscriber's callback: the message's CDR bytes.
 BytesCallback = Callable[[bytes], None]
 #: Messages of one topic a drain delivers at most, the newest: the depth of the topics'
@@ -64,13 +67,21 @@ class IntraProcess:
         served: The topics delivered in-process.
     """
 
-    def __init__(self, served: frozenset[str]) -> None:
+    def __init__(self, served: frozenset[str], writer: DdsWriter | None = None) -> None:
         self.served = frozenset(served)
+        self.writer = writer
         self._subscribers: dict[str, list[IntraProcessSubscription]] = {}
         self._queue: deque[tuple[str, bytes]] = deque()
         self._executor: Any = None
         self._pending = False
         self.delivered = 0
+
+    def stop_writer(self) -> DdsWriter | None:
+        """Write the DDS messages that wait, then write synchronously; return the writer."""
+        writer, self.writer = self.writer, None
+        if writer is not None:
+            writer.flush_and_stop()
+        return writer
 
     def bind(self, executor: Any) -> None:
         """Drain the queue in ``executor``'s tasks (None: stop); what waits is drained then."""
@@ -128,10 +139,16 @@ def _newest(batch: list[tuple[str, bytes]], depth: int) -> list[tuple[str, bytes
     return keep
 
 
-def install(served: frozenset[str]) -> IntraProcess:
-    """Serve ``served`` in-process for the nodes built from now on in this process."""
+def install(served: frozenset[str], dds_thread: bool = True) -> IntraProcess:
+    """Serve ``served`` in-process for the nodes built from now on in this process.
+
+    Args:
+        served: The topics delivered in-process.
+        dds_thread: Write their DDS messages on a thread of their own
+            (:mod:`hydroservo_ros.nodes.dds_writer`) where rcl allows it.
+    """
     global _hub
-    _hub = IntraProcess(served)
+    _hub = IntraProcess(served, dds_writer.start() if dds_thread else None)
     return _hub
 
 
@@ -143,4 +160,6 @@ def current() -> IntraProcess | None:
 def uninstall() -> None:
     """Stop serving (the nodes are gone)."""
     global _hub
+    if _hub is not None:
+        _hub.stop_writer()
     _hub = None

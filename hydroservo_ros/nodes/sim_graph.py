@@ -111,7 +111,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument('--no-intra-process', action='store_true',
                    help='take every message through DDS, also between the nodes of the '
                         'process (default: the topics the process publishes are delivered '
-                        'in-process, hydroservo_ros.nodes.intra_process)')
+                        'in-process, hydroservo_ros.nodes.intra_process, and written to '
+                        'DDS by a thread of their own in real time, nodes.dds_writer)')
     p.add_argument('--executor', choices=EXECUTORS, default=None,
                    help="the process's executor, set as every node's executor parameter "
                         "(default: the nodes' parameter files, events if they say nothing)")
@@ -196,7 +197,10 @@ def main(args: list[str] | None = None) -> int:
             print(f'{PROG}: {exc}', file=sys.stderr)
             return 2
         if not options.no_intra_process:
-            intra_process.install(graph.published_topics(graph_specs))
+            # In lockstep the loop never idles: a writer thread would wait for the GIL
+            # while its queue grew, and nothing is gained where no deadline is missed.
+            intra_process.install(graph.published_topics(graph_specs),
+                                  dds_thread=options.clock != 'lockstep')
         try:
             # args None: rclpy reads sys.argv (the global --ros-args) and run_nodes ignores
             # the second SIGINT at exit, as every node's main does.
