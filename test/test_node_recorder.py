@@ -316,16 +316,26 @@ def test_await_publishers_hold_the_positions_until_they_match(quiet_ros, tmp_pat
                                1.0 + 0.01 * np.arange(20), atol=1e-9)
 
 
-def test_await_timeout_subscribes_the_positions_anyway_and_warns(quiet_ros, tmp_path):
+def test_await_timeout_subscribes_the_positions_anyway_and_warns(quiet_ros, tmp_path, capfd):
+    # The console line (capfd: rcutils writes it to fd 2), not /rosout: after
+    # test_a_topic_with_publishers_but_no_message_is_reported this process's /rosout
+    # reached the probe with nothing at all, the recorder's publisher matched.
     ros = quiet_ros
     command = topics.valve_cmd('traction')
     node = _node(ros, tmp_path, await_publishers=command, await_timeout=0.5)
     assert ros.spin_until(lambda: 'recorder' in _subscribers(ros, topics.position(AXIS)),
                           timeout=10.0)
     assert node.awaiting() == [] and node.count_publishers(command) == 0
-    warnings = ros.wait_for_log('no publisher matched on', name='recorder', severity='WARN',
-                                timeout=10.0)
-    assert warnings and command in warnings[-1] and 'await_timeout' in warnings[-1], warnings
+    err = ''
+
+    def warned():
+        nonlocal err
+        err += capfd.readouterr().err
+        return [line for line in err.splitlines()
+                if '[WARN]' in line and '[recorder]: no publisher matched on' in line]
+    assert ros.spin_until(lambda: bool(warned()), timeout=10.0), err[-2000:]
+    line = warned()[-1]
+    assert command in line and 'await_timeout' in line, line
     node.close()
 
 
