@@ -69,7 +69,6 @@ def test_a_blocked_write_does_not_hold_up_the_queueing_thread(ros, monkeypatch):
     writer = dds_writer.DdsWriter(held_back)
     publisher, got = _subscribed(ros, '/dds_writer_blocked')
     writer.write(publisher, _cdr(0.0))
-    writer.kick()                  # as the intra-process drain does at the end of a sample
     assert entered.wait(10.0)
     start = time.perf_counter()
     for k in range(1, 100):

@@ -36,7 +36,6 @@ from collections import deque
 from typing import Any, Callable
 
 from hydroservo_ros.nodes import dds_writer
-from hydroservo_ros.nodes.dds_writer import DdsWriter
 
 #: A subscriber's callback: the message's CDR bytes.
 BytesCallback = Callable[[bytes], None]
@@ -67,7 +66,7 @@ class IntraProcess:
         served: The topics delivered in-process.
     """
 
-    def __init__(self, served: frozenset[str], writer: DdsWriter | None = None) -> None:
+    def __init__(self, served: frozenset[str], writer: dds_writer.DdsWriter | None = None) -> None:
         self.served = frozenset(served)
         self.writer = writer
         self._subscribers: dict[str, list[IntraProcessSubscription]] = {}
@@ -76,7 +75,7 @@ class IntraProcess:
         self._pending = False
         self.delivered = 0
 
-    def stop_writer(self) -> DdsWriter | None:
+    def stop_writer(self) -> dds_writer.DdsWriter | None:
         """Write the DDS messages that wait, then write synchronously; return the writer."""
         writer, self.writer = self.writer, None
         if writer is not None:
