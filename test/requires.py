@@ -30,8 +30,18 @@ WHY = {'rclpy': 'real rclpy (the ros extra: ros-jazzy-rclpy)',
        'distributed': 'dask.distributed (the distributed extra)'}
 
 
+def _installed(name: str) -> bool:
+    """Whether ``name`` is an installed package, not only a directory of that name.
+
+    The checkout's own ``launch/`` folder (the launch files) is found as a namespace package
+    ``launch`` from the repository root, where ROS's launch is not installed.
+    """
+    spec = find_spec(name)
+    return spec is not None and spec.origin is not None
+
+
 def requires(*modules: str) -> pytest.MarkDecorator:
     """Return a mark that skips a test where one of ``modules`` is not installed."""
-    missing = [name for name in modules if find_spec(name) is None]
+    missing = [name for name in modules if not _installed(name)]
     return pytest.mark.skipif(bool(missing), reason='needs ' + ', '.join(
         WHY.get(name, name) for name in missing))

@@ -33,6 +33,7 @@ from hydroservo_ros.can.period import rig_period
 from hydroservo_ros.nodes.options import ControllerNodeOptions
 from hydroservo_ros.params import ParameterError, read_ros_params
 import pytest
+from requires import requires
 import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -122,6 +123,7 @@ def _rig_launch():
     return module
 
 
+@requires('launch', 'launch_ros')
 @pytest.mark.parametrize('cycle', [None, 10])
 def test_rig_launch_runs_the_controller_at_the_dbc_period(tmp_path, cycle):
     from launch import LaunchContext
