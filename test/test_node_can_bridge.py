@@ -503,11 +503,15 @@ def test_a_command_is_as_old_as_the_sample_it_answers(ros, tmp_path):
     rx = peer(ch)
     codec = new_codec()
 
+    sends = []
+
     def sent(seconds, value, age_s):
         drain(rx)
         end = time.monotonic() + seconds
+        sends.append(0)
         while time.monotonic() < end:
             send_command(ros, 'compression', value, time.time_ns() - int(age_s * 1e9))
+            sends[-1] += 1
             ros.spin_for(PERIOD)
         return command_values(codec, drain(rx), 'compression')
 
@@ -517,7 +521,10 @@ def test_a_command_is_as_old_as_the_sample_it_answers(ros, tmp_path):
         # Arriving now, but answering samples 1 s old (a stalled controller's queue): neutral.
         backlog = sent(0.4, 0.5, 1.0)
         assert len(backlog) >= 10 and set(backlog) == {0.0}, backlog
-        assert node._counts['commands_forwarded'] > 50
+        # Received and forwarded (as neutral), not lost: most of what was sent. Counted
+        # against the sends, not a fixed number: on a loaded CI machine 33 in the 0.4 s.
+        assert sends[-1] >= 10 and node._counts['commands_forwarded'] >= sends[-1] // 2, (
+            sends, node._counts)
         # Answering the newest samples: forwarded.
         fresh = sent(0.4, 0.5, 0.0)
         assert fresh[-1] == pytest.approx(0.5, abs=PWM_LSB), fresh
